@@ -1,0 +1,203 @@
+"""Aerodynamic coefficients of the cruciform Maple–Synge yaw–roll model."""
+
+import abc
+from typing import TypeAlias
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._checks import check_finite, is_concrete
+
+
+class AbstractCoefficient(eqx.Module):
+    """A coefficient that depends on Mach number. Subclass and implement `__call__`."""
+
+    @abc.abstractmethod
+    def __call__(self, mach: Float[ArrayLike, ""]) -> Float[Array, ""]:
+        """The coefficient's value at Mach number `mach`."""
+
+
+class MachTable(AbstractCoefficient):
+    """Piecewise-linear coefficient table over Mach number.
+
+    **Arguments:**
+
+    - `mach`: strictly increasing Mach numbers, shape (n,).
+    - `values`: coefficient values at those Mach numbers, shape (n,), differentiable.
+
+    Outside the table the end values are held (`jnp.interp`).
+    """
+
+    mach: Float[Array, " n"]
+    values: Float[Array, " n"]
+
+    def __init__(self, mach, values):
+        self.mach = jnp.asarray(mach, dtype=jnp.result_type(float))
+        self.values = jnp.asarray(values, dtype=jnp.result_type(float))
+        if self.mach.ndim != 1 or self.mach.shape != self.values.shape:
+            raise ValueError(
+                f"MachTable needs 1-D `mach` and `values` of equal length, got shapes "
+                f"{self.mach.shape} and {self.values.shape}."
+            )
+        if is_concrete(self.mach) and np.any(np.diff(np.asarray(self.mach)) <= 0):
+            raise ValueError(f"MachTable `mach` must be strictly increasing: {self.mach}.")
+
+    def __call__(self, mach):
+        return jnp.interp(mach, self.mach, self.values)
+
+
+Coefficient: TypeAlias = Float[ArrayLike, ""] | AbstractCoefficient
+
+#: Canonical coefficient names, in case files, `--free` lists and dispersion tables.
+COEFFICIENT_NAMES: tuple[str, ...] = (
+    "CNa",
+    "Cma",
+    "Cmq",
+    "Cmad",
+    "Cmpa",
+    "CNgd2",
+    "Cmgd2",
+    "Cl0",
+    "Clp",
+    "Clgd4",
+    "CD",
+    "CLa",
+)
+#: Rate derivatives, normalised by p d/V (or q d/V) here and by p d/2V in PRODAS data.
+RATE_DERIVATIVES: tuple[str, ...] = ("Cmq", "Cmad", "Cmpa", "Clp")
+
+COEFFICIENT_DOCS: dict[str, str] = {
+    "CNa": "normal-force slope C_Nα (per rad); C_Nα ≈ C_Lα + C_D",
+    "Cma": "static (restoring) moment slope C_mα (per rad); < 0 statically stable",
+    "Cmq": "pitch-damping sum C_mq + C_mα̇ (per rad, q d/V)",
+    "Cmad": "C_mα̇ alone, when known (per rad, α̇ d/V); splits the damping sum",
+    "Cmpa": "Magnus moment C_mpα (per rad², p d/V)",
+    "CNgd2": "roll-orientation-dependent normal force C_Nγδ² (per rad³)",
+    "Cmgd2": "roll-orientation-dependent moment C_mγδ² (per rad³)",
+    "Cl0": "roll-driving moment (fin cant) C_ℓ0",
+    "Clp": "roll damping C_ℓp (per rad, p d/V)",
+    "Clgd4": "induced roll moment C_ℓγδ⁴ (per rad⁴)",
+    "CD": "drag coefficient C_D (decelerates the flight; shells)",
+    "CLa": "lift slope C_Lα (per rad); with C_D gives C_Nα = C_Lα + C_D",
+}
+
+
+def _eval(c, mach):
+    if isinstance(c, AbstractCoefficient):
+        if mach is None:
+            raise ValueError(
+                "A Mach-dependent coefficient needs the Mach number: give the flight "
+                "condition a `sound_speed` (or use `mach`/`altitude`)."
+            )
+        return c(mach)
+    return jnp.asarray(c, dtype=jnp.result_type(float))
+
+
+class Aerodynamics(eqx.Module):
+    """Aerodynamic coefficients of the cruciform model (cruciform paper eqs. 2.18, 2.19, 2.29).
+
+    Coefficients are per radian, body axes, moments about the centre of gravity, rate
+    derivatives normalised by `p d/V` and `q d/V` (BRL/McCoy convention; PRODAS data in
+    `p d/2V` must be converted with [`jaxflight.convert_rate_derivatives`][]). Each
+    may be a number, an array leaf or a Mach-dependent [`jaxflight.MachTable`][]; all are
+    differentiable.
+
+    **Arguments:**
+
+    - `CNa`: normal-force slope C_Nα. If `None`, C_Lα + C_D is used (shell data).
+    - `Cma`: static moment slope C_mα; negative is statically stable (finned missile),
+      positive needs spin (shell).
+    - `Cmq`: the pitch-damping sum C_mq + C_mα̇.
+    - `Cmad`: C_mα̇ alone. When given, C_mq = `Cmq − Cmad` multiplies the angular rate μ
+      and C_mα̇ multiplies −iξ'; otherwise the whole sum multiplies μ (NOTES.md).
+    - `Cmpa`: Magnus moment C_mpα.
+    - `CNgd2`, `Cmgd2`: Maple–Synge roll-orientation-dependent cubic force and moment
+      coefficients C_Nγδ², C_mγδ².
+    - `Cl0`: roll-driving moment (fin cant). `Clp`: roll damping. `Clgd4`: induced roll
+      C_ℓγδ⁴.
+    - `CD`: drag coefficient. With drag, the speed decays along the flight,
+      `V = V₀ exp(−C_D* s)`, and ξ, μ, p̄ pick up the `C_D*` terms of Murphy's
+      linearised equations.
+    - `CLa`: lift slope, used only when `CNa` is `None`.
+    - `trim`: body-frame trim angle of attack (complex, rad): a configurational asymmetry
+      that shifts the static moment's zero to `ξ_b = trim`.
+    """
+
+    CNa: Coefficient | None = None
+    Cma: Coefficient = 0.0
+    Cmq: Coefficient = 0.0
+    Cmad: Coefficient = 0.0
+    Cmpa: Coefficient = 0.0
+    CNgd2: Coefficient = 0.0
+    Cmgd2: Coefficient = 0.0
+    Cl0: Coefficient = 0.0
+    Clp: Coefficient = 0.0
+    Clgd4: Coefficient = 0.0
+    CD: Coefficient = 0.0
+    CLa: Coefficient | None = None
+    trim: complex | ArrayLike = 0.0
+
+    def __check_init__(self):
+        if self.CNa is None and self.CLa is None:
+            raise ValueError(
+                "Aerodynamics needs `CNa` (normal-force slope) or `CLa` (lift slope, with "
+                "`CD`): neither was given."
+            )
+        for name in COEFFICIENT_NAMES:
+            value = getattr(self, name)
+            if not isinstance(value, AbstractCoefficient):
+                check_finite(name, value)
+        check_finite("trim", self.trim)
+
+    def at(self, mach: Float[ArrayLike, ""] | None) -> "Aerodynamics":
+        """All coefficients evaluated at Mach number `mach` (scalars, `CNa` filled in)."""
+        vals = {n: _eval(getattr(self, n), mach) for n in COEFFICIENT_NAMES if n not in ("CNa", "CLa")}
+        cla = None if self.CLa is None else _eval(self.CLa, mach)
+        cna = vals["CD"] + cla if self.CNa is None else _eval(self.CNa, mach)
+        return Aerodynamics(CNa=cna, CLa=cla, trim=jnp.asarray(self.trim, dtype=jnp.result_type(complex)), **vals)
+
+    def replace(self, **changes) -> "Aerodynamics":
+        """A copy with the named coefficients replaced (names as in `COEFFICIENT_NAMES`)."""
+        unknown = sorted(set(changes) - set(COEFFICIENT_NAMES) - {"trim"})
+        if unknown:
+            raise ValueError(
+                f"Unknown coefficient name(s) {unknown}; known names: "
+                f"{', '.join(COEFFICIENT_NAMES)}, trim."
+            )
+        fields = {n: getattr(self, n) for n in (*COEFFICIENT_NAMES, "trim")}
+        fields.update(changes)
+        return Aerodynamics(**fields)
+
+
+def convert_rate_derivatives(aero: Aerodynamics, *, source: str) -> Aerodynamics:
+    """Convert rate derivatives to this package's `p d/V`, `q d/V` normalisation.
+
+    **Arguments:**
+
+    - `aero`: coefficients whose rate derivatives (`Cmq`, `Cmad`, `Cmpa`, `Clp`) are in
+      the `source` normalisation; static coefficients are untouched.
+    - `source`: `"pd/V"` (no change) or `"pd/2V"` (PRODAS/ARFDAS style). A derivative
+      per `p d/2V` is twice the same derivative per `p d/V` since
+      `C (p d/2V) = (C/2)(p d/V)`, so the `pd/2V` values are halved.
+
+    **Returns:** the converted [`jaxflight.Aerodynamics`][].
+    """
+    if source == "pd/V":
+        return aero
+    if source != "pd/2V":
+        raise ValueError(f"Unknown rate normalisation {source!r}; use 'pd/V' or 'pd/2V'.")
+    changes = {}
+    for name in RATE_DERIVATIVES:
+        c = getattr(aero, name)
+        if isinstance(c, MachTable):
+            changes[name] = MachTable(c.mach, c.values / 2)
+        elif isinstance(c, AbstractCoefficient):
+            raise ValueError(
+                f"Cannot convert custom Mach-dependent coefficient `{name}`; convert its "
+                "values before building it."
+            )
+        else:
+            changes[name] = jnp.asarray(c) / 2
+    return aero.replace(**changes)

@@ -1,0 +1,138 @@
+"""Atmosphere models: U.S. Standard Atmosphere 1976 and an exponential atmosphere."""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._checks import check_positive
+
+# U.S. Standard Atmosphere 1976 constants (NOAA-S/T 76-1562, Tables 1-4).
+_G0 = 9.80665  # m/s^2
+_R_STAR = 8314.32  # J/(kmol K)
+_M0 = 28.9644  # kg/kmol
+_R = _R_STAR / _M0  # J/(kg K), 287.0531...
+_GAMMA = 1.4
+_R_EARTH = 6356766.0  # m, effective earth radius for geopotential altitude
+# Geopotential layer bases (m') and lapse rates (K/m') up to 84.852 km'.
+_H_BASE = np.array([0.0, 11000.0, 20000.0, 32000.0, 47000.0, 51000.0, 71000.0, 84852.0])
+_LAPSE = np.array([-0.0065, 0.0, 0.0010, 0.0028, 0.0, -0.0028, -0.0020])
+
+
+def _layer_bases():
+    temps = [288.15]
+    press = [101325.0]
+    for i, lapse in enumerate(_LAPSE[:-1]):
+        dh = _H_BASE[i + 1] - _H_BASE[i]
+        t0, p0 = temps[-1], press[-1]
+        if lapse == 0.0:
+            t1 = t0
+            p1 = p0 * np.exp(-_G0 * dh / (_R * t0))
+        else:
+            t1 = t0 + lapse * dh
+            p1 = p0 * (t0 / t1) ** (_G0 / (_R * lapse))
+        temps.append(t1)
+        press.append(p1)
+    return np.array(temps), np.array(press)
+
+
+_T_BASE, _P_BASE = _layer_bases()
+ISA_MAX_ALTITUDE = _R_EARTH * _H_BASE[-1] / (_R_EARTH - _H_BASE[-1])  # 86 km geometric
+
+
+class AbstractAtmosphere(eqx.Module):
+    """An atmosphere: density and speed of sound as functions of geometric altitude."""
+
+    @abc.abstractmethod
+    def density(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
+        """Air density (kg/m³) at geometric altitude `altitude` (m)."""
+
+    @abc.abstractmethod
+    def speed_of_sound(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
+        """Speed of sound (m/s) at geometric altitude `altitude` (m)."""
+
+
+class ISA1976(AbstractAtmosphere):
+    """U.S. Standard Atmosphere 1976, 0–86 km geometric altitude.
+
+    Geometric altitude `h` is converted to geopotential altitude
+    `H = r₀ h / (r₀ + h)`, `r₀ = 6 356 766 m`; temperature is piecewise linear in `H`
+    over the seven standard layers, pressure follows the hydrostatic equation in each
+    layer and density the perfect-gas law with `R = 287.0531 J/(kg K)`, `γ = 1.4`.
+    Differentiable in altitude. Altitudes outside [−5 km, 86 km] are clamped
+    (`check_altitude` rejects them before tracing).
+    """
+
+    def _state(self, altitude):
+        h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
+        big_h = _R_EARTH * h / (_R_EARTH + h)
+        idx = jnp.clip(jnp.searchsorted(jnp.asarray(_H_BASE[1:-1]), big_h, side="right"), 0, 6)
+        hb = jnp.asarray(_H_BASE)[idx]
+        tb = jnp.asarray(_T_BASE)[idx]
+        pb = jnp.asarray(_P_BASE)[idx]
+        lapse = jnp.asarray(_LAPSE)[idx]
+        temp = tb + lapse * (big_h - hb)
+        iso = lapse == 0.0
+        safe_lapse = jnp.where(iso, 1.0, lapse)
+        p_grad = pb * (tb / temp) ** (_G0 / (_R * safe_lapse))
+        p_iso = pb * jnp.exp(-_G0 * (big_h - hb) / (_R * tb))
+        pressure = jnp.where(iso, p_iso, p_grad)
+        return temp, pressure
+
+    def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
+        """Kinetic temperature (K) at geometric altitude (m)."""
+        return self._state(altitude)[0]
+
+    def pressure(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
+        """Static pressure (Pa) at geometric altitude (m)."""
+        return self._state(altitude)[1]
+
+    def density(self, altitude):
+        temp, pressure = self._state(altitude)
+        return pressure / (_R * temp)
+
+    def speed_of_sound(self, altitude):
+        return jnp.sqrt(_GAMMA * _R * self.temperature(altitude))
+
+
+class ExponentialAtmosphere(AbstractAtmosphere):
+    """Isothermal exponential atmosphere `ρ = ρ₀ exp(−h/H)` (re-entry paper, eq. 2).
+
+    **Arguments:**
+
+    - `sea_level_density`: ρ₀, kg/m³ (default 1.225).
+    - `scale_height`: H, m (default 7315 m, the value used in re-entry roll analyses).
+    - `sound_speed`: constant speed of sound, m/s (default 295.07, ISA at 11–20 km).
+    """
+
+    sea_level_density: Float[ArrayLike, ""] = 1.225
+    scale_height: Float[ArrayLike, ""] = 7315.0
+    sound_speed: Float[ArrayLike, ""] = 295.07
+
+    def __check_init__(self):
+        check_positive("sea_level_density", self.sea_level_density, unit="kg/m^3")
+        check_positive("scale_height", self.scale_height, unit="m")
+        check_positive("sound_speed", self.sound_speed, unit="m/s")
+
+    def density(self, altitude):
+        return self.sea_level_density * jnp.exp(-jnp.asarray(altitude) / self.scale_height)
+
+    def speed_of_sound(self, altitude):
+        return jnp.broadcast_to(jnp.asarray(self.sound_speed), jnp.shape(altitude))
+
+
+def check_altitude(atmosphere: AbstractAtmosphere, altitude) -> None:
+    """Raise `ValueError` if a concrete altitude is outside the model's range."""
+    from ._checks import check_finite, is_concrete
+
+    check_finite("altitude", altitude)
+    if isinstance(atmosphere, ISA1976) and is_concrete(altitude):
+        a = np.asarray(altitude)
+        if np.any(a < -5000.0) or np.any(a > ISA_MAX_ALTITUDE):
+            raise ValueError(
+                f"`altitude` = {a.tolist()!r} m is outside the ISA 1976 range "
+                f"[-5000, {ISA_MAX_ALTITUDE:.0f}] m (geometric). Use ExponentialAtmosphere "
+                "or give `speed` and `density` directly."
+            )

@@ -1,0 +1,355 @@
+"""Case files (TOML): vehicle, flight condition, coefficients, initial state, run settings.
+
+The format is documented in `docs/case-format.md`; key names are canonical and shared by
+the CLI, ensembles (`[dispersion]`) and fits (`--free`).
+"""
+
+import dataclasses
+import difflib
+import importlib.resources
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import diffrax
+
+from ._aerodynamics import COEFFICIENT_NAMES, Aerodynamics, MachTable, convert_rate_derivatives
+from ._atmosphere import ISA1976, ExponentialAtmosphere
+from ._flight import FlightCondition
+from ._initial import (
+    AbstractInitialState,
+    DirectInitialState,
+    ModalInitialState,
+    roll_rate_from_twist,
+)
+from ._models import MODELS, AbstractModel
+from ._parameters import Configuration
+from ._simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, simulate
+from ._vehicle import Vehicle
+
+
+class CaseError(ValueError):
+    """A case file is malformed; the message names the table and key."""
+
+
+_TABLES = ("vehicle", "flight", "aero", "initial", "run", "dispersion")
+_VEHICLE_KEYS = ("diameter", "mass", "Ix", "Iy")
+_FLIGHT_KEYS = (
+    "speed",
+    "density",
+    "sound_speed",
+    "mach",
+    "altitude",
+    "atmosphere",
+    "scale_height",
+    "sea_level_density",
+    "path_angle_rate",
+)
+_AERO_KEYS = (*COEFFICIENT_NAMES, "trim", "rate_normalization")
+_INITIAL_KEYS = (
+    "k1",
+    "k2",
+    "theta1",
+    "theta2",
+    "xi",
+    "xi_rate",
+    "roll_angle",
+    "roll_rate",
+    "twist",
+)
+_RUN_KEYS = ("model", "duration", "save_interval", "aoa_limit", "rtol", "atol", "max_steps", "solver")
+_SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSettings:
+    """The `[run]` table: model name, duration (s), save interval (s), limits, tolerances."""
+
+    model: str = "coupled"
+    duration: float = 30.0
+    save_interval: float = 0.005
+    aoa_limit: float = 1.0
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+    max_steps: int = DEFAULT_MAX_STEPS
+    solver: str = "tsit5"
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """A parsed case: the physical configuration, initial state and run settings.
+
+    - `config`: [`jaxflight.Configuration`][]; `initial`: initial state;
+      `run`: [`RunSettings`]; `dispersion`: the raw `[dispersion]` table (used by
+      ensembles); `source`: where it came from; `data`: the parsed TOML.
+    """
+
+    config: Configuration
+    initial: AbstractInitialState
+    run: RunSettings
+    dispersion: dict
+    source: str
+    data: dict
+
+    def model(self) -> AbstractModel:
+        """The model named in `[run] model`."""
+        return MODELS[self.run.model]()
+
+    def simulate(self, **overrides):
+        """Run [`jaxflight.simulate`][] with this case's settings (keywords override)."""
+        kwargs = dict(
+            duration=self.run.duration,
+            save_every=self.run.save_interval,
+            aoa_limit=self.run.aoa_limit,
+            rtol=self.run.rtol,
+            atol=self.run.atol,
+            max_steps=self.run.max_steps,
+            solver=_SOLVERS[self.run.solver](),
+        )
+        kwargs.update(overrides)
+        model = kwargs.pop("model", None) or self.model()
+        return simulate(model, self.config, self.initial, **kwargs)
+
+
+def _err(table, key, msg):
+    where = f"[{table}] {key}" if key else f"[{table}]"
+    return CaseError(f"{where}: {msg}")
+
+
+def _check_keys(table: str, got: dict, allowed) -> None:
+    if not isinstance(got, dict):
+        raise CaseError(f"[{table}] must be a table, got {type(got).__name__}.")
+    for key in got:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1)
+            hint = f" Did you mean `{close[0]}`?" if close else ""
+            raise _err(table, key, f"unknown key.{hint} Allowed keys: {', '.join(allowed)}.")
+
+
+def _number(table, key, value, *, positive=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _err(table, key, f"must be a number, got {value!r} ({type(value).__name__}).")
+    if integer and not isinstance(value, int):
+        raise _err(table, key, f"must be an integer, got {value!r}.")
+    if value != value or value in (float("inf"), float("-inf")):
+        raise _err(table, key, f"must be finite, got {value!r}.")
+    if positive and value <= 0:
+        raise _err(table, key, f"must be positive, got {value!r}.")
+    return value
+
+
+def _complex(table, key, value):
+    if (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        return complex(value[0], value[1])
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return complex(value, 0.0)
+    raise _err(table, key, f"must be a complex number written [re, im], got {value!r}.")
+
+
+def _coefficient(key, value):
+    if isinstance(value, dict):
+        _check_keys(f"aero.{key}", value, ("mach", "values"))
+        if "mach" not in value or "values" not in value:
+            raise _err("aero", key, "a Mach table needs both `mach` and `values` lists.")
+        mach = [_number("aero", f"{key}.mach", m) for m in value["mach"]]
+        vals = [_number("aero", f"{key}.values", v) for v in value["values"]]
+        try:
+            return MachTable(mach, vals)
+        except ValueError as e:
+            raise _err("aero", key, str(e)) from None
+    return float(_number("aero", key, value))
+
+
+def _vehicle(t):
+    _check_keys("vehicle", t, _VEHICLE_KEYS)
+    for k in _VEHICLE_KEYS:
+        if k not in t:
+            raise _err("vehicle", k, "missing (required: diameter m, mass kg, Ix, Iy kg m^2).")
+    vals = {k: float(_number("vehicle", k, t[k], positive=True)) for k in _VEHICLE_KEYS}
+    return Vehicle(**vals)
+
+
+def _flight(t):
+    _check_keys("flight", t, _FLIGHT_KEYS)
+    rate = float(_number("flight", "path_angle_rate", t.get("path_angle_rate", 0.0)))
+    direct = "speed" in t or "density" in t
+    by_mach = "mach" in t or "altitude" in t
+    if direct and by_mach:
+        raise CaseError(
+            "[flight]: give either `speed` and `density` (m/s, kg/m^3) or `mach` and "
+            "`altitude` (m), not both."
+        )
+    if direct:
+        for k in ("speed", "density"):
+            if k not in t:
+                raise _err("flight", k, "missing (with `speed`/`density` give both).")
+        a = t.get("sound_speed")
+        return FlightCondition(
+            speed=float(_number("flight", "speed", t["speed"], positive=True)),
+            density=float(_number("flight", "density", t["density"], positive=True)),
+            sound_speed=None if a is None else float(_number("flight", "sound_speed", a, positive=True)),
+            path_angle_rate=rate,
+        )
+    for k in ("mach", "altitude"):
+        if k not in t:
+            raise _err("flight", k, "missing: give `mach` and `altitude` (m), or `speed` and `density`.")
+    atm_name = t.get("atmosphere", "isa1976")
+    if atm_name == "isa1976":
+        for k in ("scale_height", "sea_level_density", "sound_speed"):
+            if k in t:
+                raise _err("flight", k, "only used with atmosphere = \"exponential\".")
+        atm = ISA1976()
+    elif atm_name == "exponential":
+        kw = {k: float(_number("flight", k, t[k], positive=True)) for k in ("scale_height", "sea_level_density", "sound_speed") if k in t}
+        atm = ExponentialAtmosphere(**kw)
+    else:
+        raise _err("flight", "atmosphere", f"unknown atmosphere {atm_name!r}; use \"isa1976\" or \"exponential\".")
+    mach = float(_number("flight", "mach", t["mach"], positive=True))
+    alt = float(_number("flight", "altitude", t["altitude"]))
+    try:
+        return FlightCondition.from_mach_altitude(mach, alt, atm, path_angle_rate=rate)
+    except ValueError as e:
+        raise _err("flight", "altitude", str(e)) from None
+
+
+def _aero(t):
+    _check_keys("aero", t, _AERO_KEYS)
+    if "Cma" not in t:
+        raise _err("aero", "Cma", "missing: the static moment slope C_ma (per rad) is required.")
+    if "CNa" not in t and "CLa" not in t:
+        raise _err("aero", "CNa", "missing: give CNa, or CLa (with CD) for shell data.")
+    kw = {k: _coefficient(k, t[k]) for k in COEFFICIENT_NAMES if k in t}
+    if "trim" in t:
+        kw["trim"] = _complex("aero", "trim", t["trim"])
+    aero = Aerodynamics(**kw)
+    norm = t.get("rate_normalization", "pd/V")
+    if norm not in ("pd/V", "pd/2V"):
+        raise _err("aero", "rate_normalization", f"must be \"pd/V\" or \"pd/2V\", got {norm!r}.")
+    return convert_rate_derivatives(aero, source=norm)
+
+
+def _initial(t, flight: FlightCondition, vehicle: Vehicle):
+    _check_keys("initial", t, _INITIAL_KEYS)
+    modal = [k for k in ("k1", "k2", "theta1", "theta2") if k in t]
+    direct = [k for k in ("xi", "xi_rate") if k in t]
+    if modal and direct:
+        raise CaseError(
+            "[initial]: give either the modal form (k1, k2, theta1, theta2) or the direct "
+            f"form (xi, xi_rate), not both (got {modal + direct})."
+        )
+    if "roll_rate" in t and "twist" in t:
+        raise CaseError("[initial]: give `roll_rate` (rad/s) or `twist` (calibers/turn), not both.")
+    if "twist" in t:
+        twist = _number("initial", "twist", t["twist"], positive=True)
+        rate = float(roll_rate_from_twist(twist, flight.speed, vehicle.diameter))
+    else:
+        rate = float(_number("initial", "roll_rate", t.get("roll_rate", 0.0)))
+    angle = float(_number("initial", "roll_angle", t.get("roll_angle", 0.0)))
+    if direct:
+        for k in ("xi", "xi_rate"):
+            if k not in t:
+                raise _err("initial", k, "missing: the direct form needs both xi and xi_rate ([re, im]).")
+        return DirectInitialState(
+            xi=_complex("initial", "xi", t["xi"]),
+            xi_rate=_complex("initial", "xi_rate", t["xi_rate"]),
+            roll_angle=angle,
+            roll_rate=rate,
+        )
+    vals = {k: float(_number("initial", k, t.get(k, 0.0))) for k in ("k1", "k2", "theta1", "theta2")}
+    for k in ("k1", "k2"):
+        if vals[k] < 0:
+            raise _err("initial", k, f"modal amplitudes are >= 0 rad (shift the phase instead), got {vals[k]}.")
+    return ModalInitialState(**vals, roll_angle=angle, roll_rate=rate)
+
+
+def _run(t):
+    _check_keys("run", t, _RUN_KEYS)
+    kw: dict[str, Any] = {}
+    if "model" in t:
+        if t["model"] not in MODELS:
+            raise _err("run", "model", f"unknown model {t['model']!r}; known: {', '.join(MODELS)}.")
+        kw["model"] = t["model"]
+    if "solver" in t:
+        if t["solver"] not in _SOLVERS:
+            raise _err("run", "solver", f"unknown solver {t['solver']!r}; known: {', '.join(_SOLVERS)}.")
+        kw["solver"] = t["solver"]
+    for k in ("duration", "save_interval", "aoa_limit", "rtol", "atol"):
+        if k in t:
+            kw[k] = float(_number("run", k, t[k], positive=True))
+    if "max_steps" in t:
+        kw["max_steps"] = _number("run", "max_steps", t["max_steps"], positive=True, integer=True)
+    run = RunSettings(**kw)
+    if run.save_interval > run.duration:
+        raise _err("run", "save_interval", f"{run.save_interval} s exceeds the duration {run.duration} s.")
+    return run
+
+
+def parse_case(data: dict | str, *, source: str = "<string>") -> Case:
+    """Build a [`Case`] from a TOML string or an already-parsed dict.
+
+    Raises `CaseError` (a `ValueError`) naming the table and key for unknown or missing
+    keys, wrong types and bad values.
+    """
+    if isinstance(data, str):
+        try:
+            data = tomllib.loads(data)
+        except tomllib.TOMLDecodeError as e:
+            raise CaseError(f"{source}: not valid TOML: {e}") from None
+    for table in data:
+        if table not in _TABLES:
+            close = difflib.get_close_matches(table, _TABLES, n=1)
+            hint = f" Did you mean [{close[0]}]?" if close else ""
+            raise CaseError(f"{source}: unknown table [{table}].{hint} Tables: {', '.join(_TABLES)}.")
+    for table in ("vehicle", "flight", "aero"):
+        if table not in data:
+            raise CaseError(f"{source}: missing required table [{table}].")
+    vehicle = _vehicle(data["vehicle"])
+    flight = _flight(data["flight"])
+    aero = _aero(data["aero"])
+    initial = _initial(data.get("initial", {}), flight, vehicle)
+    run = _run(data.get("run", {}))
+    dispersion = data.get("dispersion", {})
+    if not isinstance(dispersion, dict):
+        raise CaseError("[dispersion] must be a table.")
+    return Case(
+        config=Configuration(vehicle=vehicle, flight=flight, aero=aero),
+        initial=initial,
+        run=run,
+        dispersion=dispersion,
+        source=source,
+        data=data,
+    )
+
+
+def load_case(path: str | Path) -> Case:
+    """Load a case file (TOML). See `docs/case-format.md` for the format."""
+    path = Path(path)
+    if not path.is_file():
+        raise CaseError(f"Case file {str(path)!r} does not exist.")
+    return parse_case(path.read_text(), source=str(path))
+
+
+def table1_text() -> str:
+    """The TOML text of the embedded default case (Table 1 missile)."""
+    return importlib.resources.files("jaxflight.cases").joinpath("table1.toml").read_text()
+
+
+def table1() -> Case:
+    """The embedded default case: the Table 1 missile of the cruciform paper.
+
+    Assumes 6000 m geometric altitude, ISA 1976 (ρ = 0.66011 kg/m³, a = 316.45 m/s,
+    V = 246.83 m/s): the paper's "6000 km" is a misprint.
+    """
+    return parse_case(table1_text(), source="jaxflight/cases/table1.toml")
+
+
+__all__ = ["Case", "CaseError", "RunSettings", "load_case", "parse_case", "table1"]
+

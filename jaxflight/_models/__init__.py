@@ -1,0 +1,25 @@
+"""The yaw–roll model family: one file per model, shared equations in `_equations`."""
+
+from ._equations import (
+    cubic_term as cubic_term,
+    induced_roll_term as induced_roll_term,
+    rate_from_xi_rate as rate_from_xi_rate,
+    roll_acceleration as roll_acceleration,
+    yaw_rates as yaw_rates,
+)
+from .base import AbstractModel as AbstractModel, pack as pack, unpack as unpack
+from .coupled import CoupledYawRoll as CoupledYawRoll, coupled_rhs as coupled_rhs
+from .induced_roll import InducedRoll as InducedRoll, induced_roll_rhs as induced_roll_rhs
+from .linear import LinearTricyclic as LinearTricyclic, linear_rhs as linear_rhs
+from .prescribed_roll import (
+    PrescribedRoll as PrescribedRoll,
+    prescribed_roll_rhs as prescribed_roll_rhs,
+)
+
+#: Model names accepted in case files (`[run] model = ...`).
+MODELS = {
+    "coupled": CoupledYawRoll,
+    "prescribed_roll": PrescribedRoll,
+    "induced_roll": InducedRoll,
+    "linear": LinearTricyclic,
+}
