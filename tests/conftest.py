@@ -1,21 +1,19 @@
 """Test configuration: float64 everywhere (accuracy tests), shared fixtures."""
 
-import os
-
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
-
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import pytest
+import pytest  # noqa: E402
 
-import jaxflight as jf
+import jaxflight as jf  # noqa: E402
+
 
 @pytest.fixture(scope="session")
 def table1_case():
     """The embedded Table 1 case."""
     return jf.table1()
+
 
 @pytest.fixture(scope="session")
 def table1_params(table1_case):
