@@ -1,0 +1,1 @@
+"""Subpackage; public names are re-exported from `jaxflight/__init__.py`."""
