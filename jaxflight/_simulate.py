@@ -35,7 +35,7 @@ def _result_code(sol, final_aoa):
 
 
 @eqx.filter_jit
-def _solve(model, params, y0, s_save, s1, solver, controller, max_steps, aoa_limit, adjoint):
+def _solve(model, params, y0, s_save, s1, solver, controller, dt0, max_steps, aoa_limit, adjoint):
     def cond_fn(t, y, args, **kwargs):
         aoa = model.total_aoa(t, y, args)
         return (aoa > aoa_limit) | ~jnp.all(jnp.isfinite(y))
@@ -47,7 +47,7 @@ def _solve(model, params, y0, s_save, s1, solver, controller, max_steps, aoa_lim
         solver,
         0.0,
         s1,
-        None,
+        dt0,
         y0,
         args=params,
         saveat=saveat,
@@ -99,6 +99,7 @@ def simulate(
     max_steps: int = DEFAULT_MAX_STEPS,
     aoa_limit: float = 1.0,
     adjoint: diffrax.AbstractAdjoint | None = None,
+    step_size: float | None = None,
 ) -> FlightSolution:
     """Integrate a yaw–roll model from an initial state.
 
@@ -119,6 +120,8 @@ def simulate(
       meaningless; the run stops with result `diverged` (default 1.0 rad).
     - `adjoint`: diffrax adjoint for reverse-mode gradients (default
       `RecursiveCheckpointAdjoint`).
+    - `step_size`: if given, fixed steps of this many seconds (converted to calibers at
+      the initial speed) instead of adaptive stepping; `rtol`/`atol` are then unused.
 
     The model is integrated in arclength s (calibers) and reported in time.
     `jit`-, `vmap`- and `grad`-compatible (wrap in `eqx.filter_jit` / `eqx.filter_vmap`);
@@ -181,7 +184,13 @@ def simulate(
     s1 = params.arclength_of(duration)
     s_save = jnp.minimum(s_save, s1)
     solver = diffrax.Tsit5() if solver is None else solver
-    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if step_size is None:
+        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+        dt0 = None
+    else:
+        check_positive("step_size", step_size, unit="s")
+        controller = diffrax.ConstantStepSize()
+        dt0 = jnp.asarray(step_size, dtype=jnp.result_type(float)) * params.speed / params.diameter
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     return _solve(
         model,
@@ -191,6 +200,7 @@ def simulate(
         s1,
         solver,
         controller,
+        dt0,
         max_steps,
         jnp.asarray(aoa_limit, dtype=jnp.result_type(float)),
         adjoint,

@@ -1,0 +1,382 @@
+"""The batched integration engine: one chunk of an ensemble, all samples in lockstep.
+
+Design (measurements in `docs/ensemble-engine.md` and `benchmarks/resonance_mc.py`):
+
+- **Fixed steps, state batched over samples.** Every sample takes the same number of
+  steps of an explicit Runge–Kutta method, so a step is a handful of fused elementwise
+  loops over the sample axis; there is no adaptive controller whose `while_loop` would
+  step in lockstep until the slowest member finishes (the reason `jit(vmap(diffeqsolve))`
+  is slower per trajectory than one solve, NOTES.md). The step length is uniform in
+  arclength per sample, `h = s(duration)/n_steps`, so per-sample speeds are allowed.
+- **Roll orientation as a phasor.** `z = e^{iφ}` is carried as state (`z' = i p̄ z`) and
+  the core building blocks [`jaxflight.yaw_rates`][], [`jaxflight.roll_acceleration`][]
+  are called with it: a step is multiplications and additions only (see `engine_forms`).
+- **Masking.** A sample that exceeds `aoa_limit` or becomes non-finite is frozen at its
+  stop state and flagged; frozen samples are fed a benign state so that nothing they
+  compute (or its derivative) can disturb the others.
+- **Differentiable.** Plain `lax.scan`s: forward- and reverse-mode. The steps are grouped
+  in segments whose bodies are rematerialised (`jax.checkpoint`), so reverse mode stores
+  one state per segment instead of one per step.
+"""
+
+import math
+import threading
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
+
+from .._models import AbstractModel
+from .._parameters import NondimensionalParameters
+from .._results import RESULTS
+from ._integrators import TABLEAUS, rk_step
+from .engine_forms import form_of
+
+#: Default fixed step (s of flight) per method: the largest step meeting the accuracy target
+#: of the resonance-mc benchmark (median error ≤ 1e-6 rad in ξ and ≤ 1e-6 relative in roll rate
+#: at 20 s, against a rtol 1e-11 reference; Table 1 missile, V/d ≈ 904 calibers/s).
+DEFAULT_DT = {
+    "rk4-phasor": 1.0e-3,
+    "dopri5-phasor": 2.0e-3,
+    "dop853-phasor": 5.0e-3,
+}
+METHODS = tuple(DEFAULT_DT)
+DTYPES = ("float64", "float32")
+
+_TRACES = {"run_chunk": 0}
+_LOCK = threading.Lock()
+
+
+def trace_count() -> int:
+    """How many times the engine's jitted chunk function has been traced (compiled).
+
+    Calls with the same model, settings, sample count and parameter shapes reuse one
+    compilation; tests use this counter to check that chunks do not recompile.
+    """
+    return _TRACES["run_chunk"]
+
+
+class EnsembleSettings(eqx.Module):
+    """Static settings of the batched engine (hashable: changing one recompiles).
+
+    **Arguments:**
+
+    - `duration`: flight time, s.
+    - `aoa_limit`: total angle of attack, rad, beyond which a sample stops with
+      `RESULTS.diverged` (its state at the stop is kept). Default 1.0 rad.
+    - `method`: `"dop853-phasor"` (default; Dormand–Prince 8th order, 12 stages),
+      `"dopri5-phasor"` (5th order, 6 stages) or `"rk4-phasor"` (classical RK4), all fixed
+      step with the roll orientation carried as a unit phasor.
+    - `dt`: step, s of flight (default per method, `DEFAULT_DT`, chosen to meet median
+      errors ≤ 1e-6 rad in ξ and 1e-6 relative in roll rate at 20 s of the Table 1
+      resonance passage). The engine takes `n = ceil(duration/dt)` steps (rounded up to
+      a whole number of segments) of equal arclength `s(duration)/n` per sample.
+    - `lock_in_tolerance`, `lock_in_window`: a sample is **locked in** (roll–yaw resonance
+      lock-in) when it finished successfully and its roll rate stayed within
+      `|p − ω₁(p)| < lock_in_tolerance · ω₁(p)` at every step of the final
+      `lock_in_window` seconds, ω₁(p) being the nutation frequency at the current spin
+      (cruciform paper eq. 3.8): the roll rate is trapped at resonance instead of reaching
+      its steady value. Defaults 0.25 and 5 s: in the Table 1 passage (p_ss = 3ω₁) a
+      sample that escapes has p/ω₁ → 3 within a few seconds, a trapped one oscillates
+      about p/ω₁ = 1 by much less than ±25 %.
+    - `history_every`: save ξ and the roll rate every this many steps (plus s = 0);
+      `None` saves no history (summaries only: ~100 bytes of output per sample).
+    - `dtype`: `"float64"` (default; needs `jax_enable_x64`) or `"float32"`.
+    - `segment`: steps per rematerialised segment for reverse-mode gradients (default
+      `history_every`, else ≈ √n). Memory for reverse mode scales as `n/segment + segment`
+      states per sample.
+    """
+
+    duration: float = eqx.field(static=True)
+    aoa_limit: float = eqx.field(default=1.0, static=True)
+    method: str = eqx.field(default="dop853-phasor", static=True)
+    dt: float | None = eqx.field(default=None, static=True)
+    lock_in_tolerance: float = eqx.field(default=0.25, static=True)
+    lock_in_window: float = eqx.field(default=5.0, static=True)
+    history_every: int | None = eqx.field(default=None, static=True)
+    dtype: str = eqx.field(default="float64", static=True)
+    segment: int | None = eqx.field(default=None, static=True)
+
+    def __check_init__(self):
+        def positive(name, value, unit=""):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"`{name}` must be a positive number{unit}, got {value!r}.")
+
+        positive("duration", self.duration, " (s)")
+        positive("aoa_limit", self.aoa_limit, " (rad)")
+        if self.method not in DEFAULT_DT:
+            raise ValueError(f"Unknown `method` {self.method!r}; choose one of {METHODS}.")
+        if self.dt is not None:
+            positive("dt", self.dt, " (s)")
+        positive("lock_in_tolerance", self.lock_in_tolerance)
+        positive("lock_in_window", self.lock_in_window, " (s)")
+        for name in ("history_every", "segment"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
+                raise ValueError(f"`{name}` must be a positive integer or None, got {v!r}.")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"`dtype` must be one of {DTYPES}, got {self.dtype!r}.")
+
+    @property
+    def step(self) -> float:
+        """Requested step, s of flight."""
+        return DEFAULT_DT[self.method] if self.dt is None else self.dt
+
+    @property
+    def segment_length(self) -> int:
+        """Steps per segment (history interval / rematerialisation block)."""
+        if self.history_every is not None:
+            return self.history_every
+        if self.segment is not None:
+            return self.segment
+        return max(1, round(math.sqrt(math.ceil(self.duration / self.step))))
+
+    @property
+    def num_segments(self) -> int:
+        return max(1, math.ceil(math.ceil(self.duration / self.step) / self.segment_length))
+
+    @property
+    def num_steps(self) -> int:
+        """Steps taken by every sample."""
+        return self.num_segments * self.segment_length
+
+
+class ChunkOutputs(eqx.Module):
+    """Per-sample summaries of one chunk (leading sample axis `N`; SI units).
+
+    **Fields:**
+
+    - `max_total_aoa`: max of |ξ| over the step points up to the stop, rad.
+    - `time_of_max_aoa`: time of that maximum, s.
+    - `final_roll_rate`: roll rate p at the stop (or the end), rad/s.
+    - `final_xi`: complex angle of attack ξ at the stop, rad, non-rolling frame.
+    - `final_state`: the model's state at the stop, `(N, k)`, in the model's layout
+      (`[Re ξ, Im ξ, Re μ, Im μ, φ, p̄]`, or the 8 induced-roll states), φ as an angle.
+    - `lock_in`: roll lock-in flag (definition in [`EnsembleSettings`][]).
+    - `result`: [`jaxflight.RESULTS`][] codes: `successful`, `diverged` (|ξ| > aoa_limit;
+      frozen at the first step beyond it), `nonfinite` (frozen at the last finite state).
+      Fixed steps never give `max_steps_reached`.
+    - `stop_time`: time the sample stopped (the duration when successful), s.
+    - `history_time`, `history_xi`, `history_roll_rate`: `(N, n_hist)` histories every
+      `history_every` steps from t = 0 (s, rad, rad/s; held at the stop state, with the
+      stop time, after a stop), or `None`.
+    """
+
+    max_total_aoa: Float[Array, " N"]
+    time_of_max_aoa: Float[Array, " N"]
+    final_roll_rate: Float[Array, " N"]
+    final_xi: Complex[Array, " N"]
+    final_state: Float[Array, "N k"]
+    lock_in: Bool[Array, " N"]
+    result: Int[Array, " N"]
+    stop_time: Float[Array, " N"]
+    history_time: Float[Array, "N h"] | None = None
+    history_xi: Complex[Array, "N h"] | None = None
+    history_roll_rate: Float[Array, "N h"] | None = None
+
+
+def _all_finite(y):
+    acc = 0.0
+    for leaf in jax.tree.leaves(y):
+        acc = acc + (jnp.real(leaf) + jnp.imag(leaf) if jnp.iscomplexobj(leaf) else leaf)
+    return jnp.isfinite(acc)
+
+
+def _where(mask, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, old)
+
+
+@eqx.filter_jit
+def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
+    with _LOCK:
+        _TRACES["run_chunk"] += 1
+    tableau = TABLEAUS[settings.method.removesuffix("-phasor")]
+    real = xi0.real.dtype
+    n_samples = xi0.shape[0]
+    n_seg, seg = settings.num_segments, settings.segment_length
+    n_steps = n_seg * seg
+    zeros = jnp.zeros(n_samples, real)
+
+    y, const = form.init(params, xi0, dxi0, phi0, pbar0)
+    y = jax.tree.map(lambda a: a + jnp.zeros(n_samples, a.dtype), y)
+    s1 = params.arclength_of(settings.duration) + zeros
+    h = s1 / n_steps
+    lim2 = settings.aoa_limit**2
+    tol = settings.lock_in_tolerance
+    args = (params, const)
+
+    def outside(pbar):
+        w1 = params.epicyclic_rates(pbar)[0]
+        return jnp.abs(pbar - w1) >= tol * jnp.abs(w1)
+
+    xi, pbar = form.observe(y, const)
+    a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
+    finite = _all_finite(y)
+    diverged = finite & (a2 > lim2)
+    result = jnp.where(
+        finite, jnp.where(diverged, RESULTS.diverged, RESULTS.successful), RESULTS.nonfinite
+    ).astype(jnp.int32)
+    carry0 = dict(
+        y=y,
+        active=finite & ~diverged,
+        result=result,
+        s_stop=zeros,
+        a2max=jnp.where(finite, a2, 0.0),
+        s_max=zeros,
+        s_out=zeros,
+        n=jnp.zeros((), real),
+    )
+
+    def step(c, _):
+        s = c["n"] * h
+        active = c["active"]
+        y_new = rk_step(tableau, form.rhs, s, form.safe(c["y"], active), h, args)
+        y_new = form.renormalise(y_new)
+        s_new = s + h
+        xi, pbar = form.observe(y_new, const)
+        a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
+        finite = _all_finite(y_new)
+        ok = active & finite
+        div = ok & (a2 > lim2)
+        bad = active & ~finite
+        better = ok & (a2 > c["a2max"])
+        c = dict(
+            y=_where(ok, y_new, c["y"]),
+            active=ok & ~div,
+            result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
+            s_stop=jnp.where(div | bad, s_new, c["s_stop"]),
+            a2max=jnp.where(better, a2, c["a2max"]),
+            s_max=jnp.where(better, s_new, c["s_max"]),
+            s_out=jnp.where(ok & outside(pbar), s_new, c["s_out"]),
+            n=c["n"] + 1,
+        )
+        return c, None
+
+    @jax.checkpoint
+    def segment(c, _):
+        c, _ = jax.lax.scan(step, c, None, length=seg)
+        xi, pbar = form.observe(c["y"], const)
+        s_hist = jnp.where(c["active"], c["n"] * h, jnp.where(c["result"] == 0, s1, c["s_stop"]))
+        return c, (s_hist, xi, pbar) if settings.history_every is not None else None
+
+    c, hist = jax.lax.scan(segment, carry0, None, length=n_seg)
+
+    y = c["y"]
+    result = c["result"]
+    xi, pbar = form.observe(y, const)
+    s_end = jnp.where(result == RESULTS.successful, s1, c["s_stop"])
+    s_window = params.arclength_of(max(settings.duration - settings.lock_in_window, 0.0))
+    out = dict(
+        max_total_aoa=jnp.sqrt(c["a2max"]),
+        time_of_max_aoa=params.time_of(c["s_max"]) + zeros,
+        final_roll_rate=params.roll_rate_of(pbar, s_end) + zeros,
+        final_xi=xi,
+        final_state=form.model_state(y, const).T,
+        lock_in=(result == RESULTS.successful) & (c["s_out"] < s_window),
+        result=result,
+        stop_time=params.time_of(s_end) + zeros,
+    )
+    if settings.history_every is not None:
+        s_h, xi_h, pbar_h = hist
+        s_h = jnp.concatenate([zeros[None], s_h], axis=0)
+        xi_h = jnp.concatenate([form.observe(carry0["y"], const)[0][None], xi_h], axis=0)
+        pbar_h = jnp.concatenate([form.observe(carry0["y"], const)[1][None], pbar_h], axis=0)
+        out["history_time"] = params.time_of(s_h).T
+        out["history_xi"] = xi_h.T
+        out["history_roll_rate"] = params.roll_rate_of(pbar_h, s_h).T
+    return ChunkOutputs(**out)
+
+
+def _check_dtype(dtype):
+    if dtype == "float64" and not jax.config.jax_enable_x64:
+        raise ValueError(
+            "`dtype` = 'float64' needs 64-bit JAX: call "
+            "`jax.config.update('jax_enable_x64', True)` first, or use dtype='float32'."
+        )
+
+
+def run_chunk(
+    model: AbstractModel,
+    params: NondimensionalParameters,
+    xi0: Complex[ArrayLike, " N"],
+    dxi0_ds: Complex[ArrayLike, " N"],
+    roll_angle0: Float[ArrayLike, " N"],
+    pbar0: Float[ArrayLike, " N"],
+    settings: EnsembleSettings,
+) -> ChunkOutputs:
+    """Integrate one chunk of `N` samples in lockstep and return per-sample summaries.
+
+    **Arguments:**
+
+    - `model`: a core model instance: [`jaxflight.CoupledYawRoll`][],
+      [`jaxflight.PrescribedRoll`][] (constant spin or `spin(t)`),
+      [`jaxflight.InducedRoll`][] or [`jaxflight.LinearTricyclic`][].
+    - `params`: [`jaxflight.NondimensionalParameters`][]; each leaf scalar (shared) or of
+      shape `(N,)` (per-sample parameters).
+    - `xi0`: initial complex angle of attack ξ, rad, non-rolling frame, `(N,)`.
+    - `dxi0_ds`: initial ξ' = (d/V) dξ/dt, rad per caliber, `(N,)`.
+    - `roll_angle0`: φ₀, rad, `(N,)`. `pbar0`: p̄₀ = p d/V, `(N,)`.
+      (These are what `initial.resolve(params)` returns.)
+    - `settings`: [`EnsembleSettings`][].
+
+    Jitted internally: calls with the same model, settings, `N`, parameter shapes and
+    dtypes reuse one compilation (no recompilation across chunks). Differentiable in
+    forward and reverse mode with respect to `params` and the initial values (pathwise
+    gradients; `max_total_aoa` is a max over step points, differentiable almost
+    everywhere). May be called inside `jit`, `vmap`, `grad`.
+
+    **Returns:** [`ChunkOutputs`][].
+    """
+    if not isinstance(model, AbstractModel):
+        raise TypeError(f"`model` must be a jaxflight model, got {type(model).__name__}.")
+    if not isinstance(params, NondimensionalParameters):
+        raise TypeError(
+            "`params` must be NondimensionalParameters (use `config.nondimensional()`), got "
+            f"{type(params).__name__}."
+        )
+    if not isinstance(settings, EnsembleSettings):
+        raise TypeError(f"`settings` must be EnsembleSettings, got {type(settings).__name__}.")
+    _check_dtype(settings.dtype)
+    form = form_of(model)
+    real = jnp.float64 if settings.dtype == "float64" else jnp.float32
+    cplx = jnp.complex128 if settings.dtype == "float64" else jnp.complex64
+    xi0 = jnp.asarray(xi0).astype(cplx)
+    if xi0.ndim != 1:
+        raise ValueError(f"`xi0` must have shape (N,), got {xi0.shape}.")
+    n = xi0.shape[0]
+    dxi0_ds = jnp.asarray(dxi0_ds).astype(cplx)
+    roll_angle0 = jnp.asarray(roll_angle0).astype(real)
+    pbar0 = jnp.asarray(pbar0).astype(real)
+    for name, v in (("dxi0_ds", dxi0_ds), ("roll_angle0", roll_angle0), ("pbar0", pbar0)):
+        if v.shape != (n,):
+            raise ValueError(f"`{name}` must have shape ({n},) like `xi0`, got {v.shape}.")
+    leaves = {}
+    for name in params.__dataclass_fields__:
+        leaf = jnp.asarray(getattr(params, name)).astype(real)
+        if leaf.shape not in ((), (n,)):
+            raise ValueError(
+                f"Parameter `{name}` must be a scalar or have shape ({n},), got {leaf.shape}."
+            )
+        leaves[name] = leaf
+    params = NondimensionalParameters(**leaves)
+    return _run(form, settings, params, xi0, dxi0_ds, roll_angle0, pbar0)
+
+
+def bytes_per_sample(model: AbstractModel, settings: EnsembleSettings) -> int:
+    """Approximate peak working memory of [`run_chunk`][] per sample, bytes (forward pass).
+
+    The RK stages dominate: `(stages + 3)` copies of the engine state, plus the carry and
+    the outputs (and the history, if saved).
+    """
+    form = form_of(model)
+    itemsize = 8 if settings.dtype == "float64" else 4
+    n_real = 14 if form.__class__.__name__ == "InducedRollForm" else 9
+    stages = TABLEAUS[settings.method.removesuffix("-phasor")].stages
+    state = n_real * itemsize
+    out = (8 + 8) * itemsize
+    hist = 0
+    if settings.history_every is not None:
+        hist = (settings.num_segments + 1) * 4 * itemsize
+    return int((stages + 3) * state + 2 * state + out + hist + np.dtype(np.int32).itemsize)

@@ -1,0 +1,183 @@
+"""Phasor forms of the core models, for the batched engine.
+
+Each form carries the roll orientation (and, for the induced-roll model, the epicyclic
+phases) as unit phasors `z = e^{iφ}` integrated as state, `z' = i φ' z`, so that a step
+costs only multiplications and additions: sin/cos dominate XLA-CPU cost otherwise
+(NOTES.md, 10×). The angles themselves are integrated alongside (`φ' = p̄`, a quadrature
+that costs one addition per stage) so the final state keeps φ as an angle.
+
+The physics is not re-implemented: every form calls the core building blocks
+[`jaxflight.yaw_rates`][] and [`jaxflight.roll_acceleration`][] (and the model's own
+`initial_state`), exactly as the core right-hand sides do.
+
+A form maps between the model's state layout and the engine state, a tuple of `(N,)`
+arrays (complex or real). `const` holds per-sample constants that are not integrated.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._models import CoupledYawRoll, InducedRoll, LinearTricyclic, PrescribedRoll
+from .._models._equations import roll_acceleration, yaw_rates
+from .._models.base import pack
+from .._models.prescribed_roll import _spin_pbar
+
+
+def _renorm(z):
+    """One Newton step towards |z| = 1 (`z (3 − |z|²)/2`): multiplications only.
+
+    The RK update of `z' = iφ'z` does not conserve |z| exactly; drift per step is
+    O(h^{p+1}), so one Newton step per step keeps |z| = 1 to rounding.
+    """
+    r2 = jnp.real(z) ** 2 + jnp.imag(z) ** 2
+    return z * (1.5 - 0.5 * r2)
+
+
+def _phasor(angle):
+    return jnp.exp(1j * angle)
+
+
+class AbstractForm(eqx.Module):
+    """Engine form of a model. Engine state: tuple of `(N,)` arrays."""
+
+    def init(self, params, xi0, dxi0, phi0, pbar0):
+        """`(y, const)` at s = 0 from Murphy initial values."""
+        raise NotImplementedError
+
+    def rhs(self, s, y, args):
+        """d/ds of the engine state; `args = (params, const)`."""
+        raise NotImplementedError
+
+    def renormalise(self, y):
+        raise NotImplementedError
+
+    def observe(self, y, const):
+        """`(ξ, p̄)`: complex angle of attack (non-rolling frame) and p d/V."""
+        raise NotImplementedError
+
+    def model_state(self, y, const):
+        """Model state layout, `(k, N)`, angles as angles."""
+        raise NotImplementedError
+
+    def safe(self, y, active):
+        """State fed to the step: inactive samples get a benign state (no overflow, no NaN
+        in the discarded computation or its derivatives)."""
+        raise NotImplementedError
+
+
+class YawRollForm(AbstractForm):
+    """Coupled, prescribed-roll and linear models: state `(ξ, μ, z, φ, p̄)`.
+
+    `roll`: `"free"` (p̄' from [`jaxflight.roll_acceleration`][]), `"constant"` (p̄' = 0) or
+    `"prescribed"` (p̄ from `spin(t)`); `nonlinear` selects the Maple–Synge cubics.
+    """
+
+    model: CoupledYawRoll | PrescribedRoll | LinearTricyclic
+    roll: str = eqx.field(static=True)
+    nonlinear: bool = eqx.field(static=True)
+
+    def init(self, params, xi0, dxi0, phi0, pbar0):
+        y6 = self.model.initial_state(params, xi0, dxi0, phi0, pbar0)
+        xi = y6[0] + 1j * y6[1]
+        mu = y6[2] + 1j * y6[3]
+        return (xi, mu, _phasor(y6[4]), y6[4], y6[5]), ()
+
+    def rhs(self, s, y, args):
+        params, _ = args
+        xi, mu, z, _, pbar = y
+        if self.roll == "prescribed":
+            pbar, dpbar = _spin_pbar(self.model.spin, s, params)
+        elif self.roll == "constant":
+            dpbar = jnp.zeros_like(pbar)
+        else:
+            dpbar = roll_acceleration(xi, pbar, z, params)
+        dxi, dmu = yaw_rates(xi, mu, pbar, z, params, nonlinear=self.nonlinear)
+        return (dxi, dmu, 1j * pbar * z, pbar, dpbar)
+
+    def renormalise(self, y):
+        xi, mu, z, phi, pbar = y
+        return (xi, mu, _renorm(z), phi, pbar)
+
+    def observe(self, y, const):
+        return y[0], y[4]
+
+    def model_state(self, y, const):
+        xi, mu, _, phi, pbar = y
+        return pack(xi, mu, phi, pbar)
+
+    def safe(self, y, active):
+        xi, mu, z, phi, pbar = y
+        zero = jnp.zeros_like(xi)
+        return (
+            jnp.where(active, xi, zero),
+            jnp.where(active, mu, zero),
+            jnp.where(active, z, jnp.ones_like(z)),
+            phi,
+            jnp.where(active, pbar, jnp.zeros_like(pbar)),
+        )
+
+
+class InducedRollForm(AbstractForm):
+    """Induced-roll model: state `(e₁, e₂, ψ₁, ψ₂, z, φ, p̄)` with `e_j = e^{iψ_j}`,
+    constants `(K₁, K₂)`; `ξ = K₁e₁ + K₂e₂` (cruciform paper eqs. 4.1, 4.3, 4.4)."""
+
+    model: InducedRoll
+
+    def init(self, params, xi0, dxi0, phi0, pbar0):
+        y8 = self.model.initial_state(params, xi0, dxi0, phi0, pbar0)
+        k1 = y8[4] + 1j * y8[5]
+        k2 = y8[6] + 1j * y8[7]
+        y = (_phasor(y8[0]), _phasor(y8[1]), y8[0], y8[1], _phasor(y8[2]), y8[2], y8[3])
+        return y, (k1, k2)
+
+    def rhs(self, s, y, args):
+        params, (k1, k2) = args
+        e1, e2, _, _, z, _, pbar = y
+        w1, w2 = params.epicyclic_rates(pbar)
+        dpbar = roll_acceleration(k1 * e1 + k2 * e2, pbar, z, params)
+        return (1j * w1 * e1, 1j * w2 * e2, w1, w2, 1j * pbar * z, pbar, dpbar)
+
+    def renormalise(self, y):
+        e1, e2, psi1, psi2, z, phi, pbar = y
+        return (_renorm(e1), _renorm(e2), psi1, psi2, _renorm(z), phi, pbar)
+
+    def observe(self, y, const):
+        k1, k2 = const
+        return k1 * y[0] + k2 * y[1], y[6]
+
+    def model_state(self, y, const):
+        _, _, psi1, psi2, _, phi, pbar = y
+        k1, k2 = const
+        return jnp.stack(
+            [psi1, psi2, phi, pbar, jnp.real(k1), jnp.imag(k1), jnp.real(k2), jnp.imag(k2)]
+        )
+
+    def safe(self, y, active):
+        e1, e2, psi1, psi2, z, phi, pbar = y
+        one = jnp.ones_like(z)
+        return (
+            jnp.where(active, e1, one),
+            jnp.where(active, e2, one),
+            psi1,
+            psi2,
+            jnp.where(active, z, one),
+            phi,
+            jnp.where(active, pbar, jnp.zeros_like(pbar)),
+        )
+
+
+def form_of(model) -> AbstractForm:
+    """The engine form of a core model instance."""
+    if isinstance(model, CoupledYawRoll):
+        return YawRollForm(model, roll="free", nonlinear=True)
+    if isinstance(model, PrescribedRoll):
+        roll = "constant" if model.spin is None else "prescribed"
+        return YawRollForm(model, roll=roll, nonlinear=True)
+    if isinstance(model, LinearTricyclic):
+        return YawRollForm(model, roll="constant", nonlinear=False)
+    if isinstance(model, InducedRoll):
+        return InducedRollForm(model)
+    raise TypeError(
+        f"`model` must be one of CoupledYawRoll, PrescribedRoll, InducedRoll, "
+        f"LinearTricyclic; got {type(model).__name__}."
+    )

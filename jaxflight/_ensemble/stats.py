@@ -1,0 +1,419 @@
+"""Statistics of ensemble results: probabilities with confidence intervals, quantiles,
+histograms, outcome maps over two inputs, and pathwise gradients of smooth statistics.
+
+Everything here reads the per-sample dataset of [`run_ensemble`] (an `xarray.Dataset`
+over `sample`), except [`statistic_gradient`], which runs the engine itself.
+"""
+
+import dataclasses
+import math
+import statistics as _statistics
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from .._results import RESULTS
+
+# --- binomial confidence intervals ----------------------------------------------------------
+
+
+def _check_counts(k, n, confidence):
+    if isinstance(k, bool) or isinstance(n, bool):
+        raise ValueError("counts must be integers, not booleans.")
+    if not (int(k) == k and int(n) == n and 0 <= k <= n):
+        raise ValueError(f"need integer counts 0 <= k <= n, got k={k}, n={n}.")
+    if not 0 < confidence < 1:
+        raise ValueError(f"`confidence` must lie in (0, 1), got {confidence}.")
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion `k/n`.
+
+    `(p̂ + z²/2n ± z √(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n)`, `z` the two-sided normal quantile
+    (Wilson 1927). Good coverage at small counts; never leaves [0, 1]. `n = 0` gives (0, 1).
+    """
+    _check_counts(k, n, confidence)
+    if n == 0:
+        return 0.0, 1.0
+    z = _statistics.NormalDist().inv_cdf(0.5 + confidence / 2)
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    lo, hi = max(0.0, centre - half), min(1.0, centre + half)
+    if k == 0:
+        lo = 0.0
+    if k == n:
+        hi = 1.0
+    return lo, hi
+
+
+def _betacf(a, b, x):
+    # Continued fraction of the incomplete beta function (modified Lentz).
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10_000):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < 1e-15:
+            break
+    return h
+
+
+def beta_cdf(x: float, a: float, b: float) -> float:
+    """Regularised incomplete beta function I_x(a, b) (Numerical Recipes §6.4)."""
+    if x <= 0:
+        return 0.0
+    if x >= 1:
+        return 1.0
+    lbt = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    if x < (a + 1) / (a + b + 2):
+        return math.exp(lbt) * _betacf(a, b, x) / a
+    return 1.0 - math.exp(lbt) * _betacf(b, a, 1 - x) / b
+
+
+def beta_ppf(q: float, a: float, b: float) -> float:
+    """Inverse of [`beta_cdf`] in x (bisection to ~1e-15)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if beta_cdf(mid, a, b) < q:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-16:
+            break
+    return 0.5 * (lo + hi)
+
+
+def clopper_pearson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper–Pearson 1934) interval: beta quantiles `B(α/2; k, n−k+1)`,
+    `B(1−α/2; k+1, n−k)`. Conservative (coverage ≥ the nominal level)."""
+    _check_counts(k, n, confidence)
+    if n == 0:
+        return 0.0, 1.0
+    alpha = 1 - confidence
+    lo = 0.0 if k == 0 else beta_ppf(alpha / 2, k, n - k + 1)
+    hi = 1.0 if k == n else beta_ppf(1 - alpha / 2, k + 1, n - k)
+    return lo, hi
+
+
+_INTERVALS = {"wilson": wilson_interval, "clopper-pearson": clopper_pearson_interval}
+
+
+@dataclasses.dataclass(frozen=True)
+class Probability:
+    """An estimated probability `k/n` with a confidence interval `[low, high]`."""
+
+    estimate: float
+    low: float
+    high: float
+    k: int
+    n: int
+    confidence: float
+    method: str
+
+    def __str__(self):
+        pct = round(100 * self.confidence)
+        return (
+            f"{self.estimate:.4g} ({self.k}/{self.n}; {pct}% {self.method} CI "
+            f"[{self.low:.4g}, {self.high:.4g}])"
+        )
+
+
+def probability(event, *, confidence: float = 0.95, method: str = "wilson") -> Probability:
+    """Probability of an event from a boolean per-sample array, with a confidence interval.
+
+    **Arguments:**
+
+    - `event`: booleans, one per sample (e.g. `ds.result == RESULTS.diverged`).
+    - `confidence`: two-sided level (default 0.95).
+    - `method`: `"wilson"` (default) or `"clopper-pearson"`.
+    """
+    if method not in _INTERVALS:
+        raise ValueError(f"Unknown interval method {method!r}; known: {', '.join(_INTERVALS)}.")
+    e = np.asarray(event).ravel()
+    if e.dtype != bool:
+        raise ValueError(f"`event` must be boolean, got dtype {e.dtype}.")
+    k, n = int(e.sum()), int(e.size)
+    lo, hi = _INTERVALS[method](k, n, confidence)
+    return Probability(k / n if n else math.nan, lo, hi, k, n, confidence, method)
+
+
+def quantiles(values, qs: Sequence[float] = (0.05, 0.5, 0.95, 0.99)) -> dict[float, float]:
+    """Empirical quantiles (linear interpolation) of the finite entries of `values`."""
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {q: math.nan for q in qs}
+    return {q: float(x) for q, x in zip(qs, np.quantile(v, qs))}
+
+
+# --- summaries --------------------------------------------------------------------------------
+
+
+def summarize(
+    ds: xr.Dataset,
+    *,
+    confidence: float = 0.95,
+    method: str = "wilson",
+    qs: Sequence[float] = (0.05, 0.5, 0.95, 0.99),
+) -> dict:
+    """The printed summary of a run, as a dict.
+
+    - `n_samples`; `counts`: samples per result name;
+    - `p_diverged`, `p_lock_in`, `p_failed` (max_steps/nonfinite/solver_failed):
+      [`Probability`] with intervals;
+    - `max_total_aoa_quantiles` (rad) over all samples (a diverged sample's maximum is the
+      first value beyond `aoa_limit`), and over successful samples;
+    - `failed_samples`: indices of samples whose integration failed (not `diverged`).
+    """
+    result = np.asarray(ds["result"].values)
+    aoa = np.asarray(ds["max_total_aoa"].values)
+    ok = result == RESULTS.successful
+    failed = np.isin(result, (RESULTS.max_steps_reached, RESULTS.nonfinite, RESULTS.solver_failed))
+    return {
+        "n_samples": int(result.size),
+        "counts": RESULTS.counts(result),
+        "p_diverged": probability(result == RESULTS.diverged, confidence=confidence, method=method),
+        "p_lock_in": probability(np.asarray(ds["lock_in"].values, bool), confidence=confidence, method=method),
+        "p_failed": probability(failed, confidence=confidence, method=method),
+        "max_total_aoa_quantiles": quantiles(aoa, qs),
+        "max_total_aoa_quantiles_successful": quantiles(aoa[ok], qs),
+        "failed_samples": np.asarray(ds["sample"].values)[failed].tolist(),
+    }
+
+
+def format_summary(summary: dict, *, max_listed: int = 20) -> str:
+    """Human-readable text of [`summarize`]'s dict."""
+    lines = [f"samples          {summary['n_samples']}"]
+    counts = ", ".join(f"{k} {v}" for k, v in summary["counts"].items() if v or k == "successful")
+    lines.append(f"results          {counts}")
+    lines.append(f"P(diverged)      {summary['p_diverged']}")
+    lines.append(f"P(lock-in)       {summary['p_lock_in']}")
+    q = summary["max_total_aoa_quantiles"]
+    qtxt = ", ".join(f"q{100 * k:g} {math.degrees(v):.3f}" for k, v in q.items())
+    lines.append(f"max α_T (deg)    {qtxt}")
+    failed = summary["failed_samples"]
+    if failed:
+        shown = ", ".join(map(str, failed[:max_listed])) + (" …" if len(failed) > max_listed else "")
+        lines.append(f"FAILED samples   {len(failed)} (integration failed, kept and flagged): {shown}")
+    return "\n".join(lines)
+
+
+# --- plots ------------------------------------------------------------------------------------
+
+
+def _outcome_values(ds, outcome):
+    if callable(outcome):
+        return np.asarray(outcome(ds), dtype=float), getattr(outcome, "__name__", "outcome")
+    if outcome in RESULTS.names:
+        return (np.asarray(ds["result"].values) == RESULTS.names.index(outcome)).astype(float), f"P({outcome})"
+    if outcome not in ds:
+        raise KeyError(
+            f"outcome {outcome!r} is neither a variable of the dataset "
+            f"({', '.join(map(str, ds.data_vars))}) nor a result name ({', '.join(RESULTS.names)})."
+        )
+    v = np.asarray(ds[outcome].values)
+    label = outcome + (" (P)" if v.dtype == bool else "")
+    return v.astype(float), label
+
+
+def binned_outcome(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, bins=(30, 30)):
+    """Mean of an outcome in bins of two inputs (for boolean outcomes: a probability).
+
+    **Arguments:**
+
+    - `ds`: ensemble results. `x`, `y`: names of two sampled inputs (e.g. `"k1"`,
+      `"theta1"`).
+    - `outcome`: a variable (`"max_total_aoa"`, `"lock_in"`, …), a result name
+      (`"diverged"` → its probability), or a function of the dataset.
+    - `bins`: bin counts or edges, as for `numpy.histogram2d`.
+
+    **Returns:** `(x_edges, y_edges, mean (nx, ny) with NaN in empty bins, counts)`.
+    """
+    for name in (x, y):
+        if name not in ds:
+            raise KeyError(f"input {name!r} is not in the dataset; sampled inputs: {_inputs(ds)}.")
+    xv, yv = np.asarray(ds[x].values, float), np.asarray(ds[y].values, float)
+    val, _ = _outcome_values(ds, outcome)
+    good = np.isfinite(val)
+    counts, xe, ye = np.histogram2d(xv[good], yv[good], bins=bins)
+    sums, _, _ = np.histogram2d(xv[good], yv[good], bins=(xe, ye), weights=val[good])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(counts > 0, sums / counts, np.nan)
+    return xe, ye, mean, counts
+
+
+def _inputs(ds):
+    skip = {"max_total_aoa", "time_of_max_aoa", "final_roll_rate", "final_alpha", "final_beta", "lock_in", "result", "stop_time"}
+    return [str(v) for v in ds.data_vars if ds[v].dims == ("sample",) and v not in skip]
+
+
+def outcome_map(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, bins=(30, 30), ax=None, cmap="viridis", **kwargs):
+    """Plot [`binned_outcome`] as a colour map over two inputs (the sensitivity maps of
+    Figs. 11 and 38 of the cruciform paper, e.g. k₁ against the initial phase θ₁).
+
+    Angles in rad are plotted as stored; `max_total_aoa` is shown in degrees.
+    **Returns:** the matplotlib `Axes`.
+    """
+    import matplotlib.pyplot as plt
+
+    xe, ye, mean, _ = binned_outcome(ds, x, y, outcome, bins=bins)
+    _, label = _outcome_values(ds, outcome)
+    if outcome == "max_total_aoa":
+        mean, label = np.degrees(mean), "max total AoA (deg)"
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    mesh = ax.pcolormesh(xe, ye, mean.T, cmap=cmap, shading="flat", **kwargs)
+    ax.figure.colorbar(mesh, ax=ax, label=label)
+    ax.set_xlabel(_axis_label(ds, x))
+    ax.set_ylabel(_axis_label(ds, y))
+    return ax
+
+
+def _axis_label(ds, name):
+    units = ds[name].attrs.get("units", "")
+    return f"{name} ({units})" if units and units != "1" else name
+
+
+def histogram(ds: xr.Dataset, var: str = "max_total_aoa", *, bins=50, by_result: bool = True, ax=None, degrees=None):
+    """Histogram of a per-sample variable, stacked by result code if `by_result`.
+
+    `degrees` (default: True for `max_total_aoa`) converts radians to degrees.
+    **Returns:** the matplotlib `Axes`.
+    """
+    import matplotlib.pyplot as plt
+
+    if var not in ds:
+        raise KeyError(f"{var!r} is not in the dataset.")
+    v = np.asarray(ds[var].values, float)
+    degrees = (var == "max_total_aoa") if degrees is None else degrees
+    if degrees:
+        v = np.degrees(v)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    finite = np.isfinite(v)
+    edges = np.histogram_bin_edges(v[finite], bins=bins)
+    if by_result:
+        res = np.asarray(ds["result"].values)
+        groups = [(n, finite & (res == i)) for i, n in enumerate(RESULTS.names)]
+        groups = [(n, m) for n, m in groups if m.any()]
+        ax.hist([v[m] for _, m in groups], bins=edges, stacked=True, label=[n for n, _ in groups])
+        ax.legend()
+    else:
+        ax.hist(v[finite], bins=edges)
+    unit = "deg" if degrees else ds[var].attrs.get("units", "")
+    ax.set_xlabel(f"{var} ({unit})" if unit else var)
+    ax.set_ylabel("samples")
+    return ax
+
+
+# --- pathwise gradients -----------------------------------------------------------------------
+
+
+def mean_max_aoa(out) -> jax.Array:
+    """Mean of `max_total_aoa` (rad) over a chunk's samples: a smooth statistic."""
+    return jnp.mean(out.max_total_aoa)
+
+
+def statistic_gradient(
+    case,
+    statistic: Callable = mean_max_aoa,
+    wrt: Sequence[str] = ("Cl0",),
+    *,
+    n_samples: int,
+    seed: int,
+    dispersion=None,
+    settings=None,
+    model: str | None = None,
+    mode: str = "reverse",
+):
+    """Pathwise gradient of an ensemble statistic with respect to nominal case values.
+
+    With the draws of `n_samples` samples held fixed (common random numbers: the same
+    `fold_in(key(seed), i)` draws as [`run_ensemble`]), the statistic is a differentiable
+    function of the nominal case values in `wrt`, differentiated through the engine,
+    e.g. `d mean(max α_T) / d C_ℓ0`. The per-sample maximum is differentiable almost
+    everywhere, so the estimate is unbiased for the derivative of the expectation when the
+    outcome is smooth in the parameter (no sample crossing `aoa_limit`).
+
+    **Arguments:**
+
+    - `case`: the nominal [`jaxflight.Case`][].
+    - `statistic`: `ChunkOutputs -> scalar` (default: mean of `max_total_aoa`).
+    - `wrt`: case keys (coefficients, mass properties, flight condition, initial state)
+      that are not dispersed; values in case-file units.
+    - `n_samples`, `seed`, `dispersion`, `settings`, `model`: as for [`run_ensemble`];
+      all samples form one chunk.
+    - `mode`: `"reverse"` (default; one pass for all of `wrt`) or `"forward"`.
+
+    **Returns:** `(value, {key: d statistic / d key})`.
+    """
+    from .dispersion import DISPERSIBLE_KEYS
+    from .driver import make_job, prepare
+    from .engine import run_chunk
+    from .sampling import apply_samples, draw, nominal_value
+
+    job = make_job(case, n_samples=n_samples, seed=seed, dispersion=dispersion, chunk_size=n_samples, settings=settings, model=model)
+    prep = prepare(job)
+    allowed = {k for keys in DISPERSIBLE_KEYS.values() for k in keys}
+    wrt = tuple(wrt)
+    for k in wrt:
+        if k not in allowed:
+            raise ValueError(f"cannot differentiate with respect to `{k}`; case keys: {', '.join(sorted(allowed))}.")
+        if k in prep.dispersion.distributions:
+            raise ValueError(f"`{k}` is dispersed; differentiate with respect to nominal (non-dispersed) keys only.")
+    if mode not in ("reverse", "forward"):
+        raise ValueError(f"`mode` must be 'reverse' or 'forward', got {mode!r}.")
+    dtype = prep.dtype
+    x0 = {k: jnp.asarray(float(nominal_value(prep.case, k)), dtype) for k in wrt}
+    draws = draw(prep.dispersion, job.seed, jnp.arange(n_samples, dtype=jnp.uint32), dtype=dtype)
+
+    @jax.jit
+    def f(x):
+        inputs = apply_samples(prep.case, {**draws, **x}, n=n_samples)
+        return statistic(run_chunk(prep.model, *inputs, prep.settings))
+
+    if mode == "reverse":
+        value, grad = jax.value_and_grad(f)(x0)
+    else:
+        value = f(x0)
+        grad = jax.jacfwd(f)(x0)
+    return float(value), {k: float(v) for k, v in grad.items()}
+
+
+__all__ = [
+    "Probability",
+    "beta_cdf",
+    "beta_ppf",
+    "binned_outcome",
+    "clopper_pearson_interval",
+    "format_summary",
+    "histogram",
+    "mean_max_aoa",
+    "outcome_map",
+    "probability",
+    "quantiles",
+    "statistic_gradient",
+    "summarize",
+    "wilson_interval",
+]

@@ -1,0 +1,553 @@
+"""Observation data of range or flight tests: format, validation, CSV and netCDF IO.
+
+The format is documented in `docs/identification.md`. In short: per flight, rows of
+`time` (s) — or `distance` (m) along the trajectory — and any of the channels
+
+- `alpha` = Im ξ, `beta` = Re ξ (rad, non-rolling frame),
+- `roll_angle` (rad, unwrapped), `roll_rate` (rad/s),
+
+with optional per-row sigmas `sigma_<channel>` (same units). Each flight refers to a case
+(vehicle, flight condition, known coefficients): one shared case, or one per flight.
+"""
+
+import csv
+import dataclasses
+import difflib
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .._case import Case, load_case, parse_case
+
+#: Observable channels, in the order used everywhere in the fitter.
+CHANNELS: tuple[str, ...] = ("alpha", "beta", "roll_angle", "roll_rate")
+CHANNEL_UNITS: dict[str, str] = {
+    "alpha": "rad",
+    "beta": "rad",
+    "roll_angle": "rad",
+    "roll_rate": "rad/s",
+}
+_TIME_COLUMNS = ("time", "distance")
+_OTHER_COLUMNS = ("flight", "case")
+_SIGMA_COLUMNS = tuple(f"sigma_{c}" for c in CHANNELS)
+KNOWN_COLUMNS: tuple[str, ...] = (
+    *_OTHER_COLUMNS,
+    *_TIME_COLUMNS,
+    *CHANNELS,
+    *_SIGMA_COLUMNS,
+)
+
+
+class ObservationError(ValueError):
+    """Observation data are malformed; the message names the file, flight, row or column."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FlightData:
+    """Observations of one flight.
+
+    **Fields:**
+
+    - `name`: flight label (string).
+    - `time`: observation times, s, strictly increasing, shape (n,). The fit's initial
+      state of this flight refers to `time[0]`.
+    - `values`: channel name → observed values, shape (n,) (units in `CHANNEL_UNITS`).
+      With `missing="mask"` at read time a NaN marks an unobserved value.
+    - `sigma`: channel name → per-row standard deviations, shape (n,) (same units);
+      channels without an entry get their sigma from the fit's `sigma=` argument or
+      have it estimated from the residuals.
+    - `case`: this flight's [`jaxflight.Case`][], or `None` to use the data set's
+      shared case.
+    - `truth`: for synthetic data, the generating coefficients and initial state
+      (a dict); `None` otherwise.
+    """
+
+    name: str
+    time: np.ndarray
+    values: Mapping[str, np.ndarray]
+    sigma: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    case: Case | None = None
+    truth: dict | None = None
+
+    def __post_init__(self):
+        where = f"flight {self.name!r}"
+        time = np.asarray(self.time, dtype=float)
+        if time.ndim != 1 or time.size < 2:
+            raise ObservationError(f"{where}: needs at least 2 observation times, got {time.size}.")
+        _check_times(where, time)
+        if not self.values:
+            raise ObservationError(
+                f"{where}: no observed channel; give at least one of {', '.join(CHANNELS)}."
+            )
+        values, sigma = {}, {}
+        for table, out in ((self.values, values), (self.sigma, sigma)):
+            for ch, v in table.items():
+                if ch not in CHANNELS:
+                    raise ObservationError(_unknown(where, ch, CHANNELS, "channel"))
+                arr = np.asarray(v, dtype=float)
+                if arr.ndim == 0:
+                    arr = np.full(time.shape, float(arr))
+                if arr.shape != time.shape:
+                    raise ObservationError(
+                        f"{where}: channel {ch!r} has shape {arr.shape}, the times {time.shape}."
+                    )
+                out[ch] = arr
+        for ch, s in sigma.items():
+            if ch not in values:
+                raise ObservationError(f"{where}: sigma given for {ch!r}, which is not observed.")
+            bad = np.flatnonzero(~(np.isfinite(s) & (s > 0)))
+            if bad.size:
+                raise ObservationError(
+                    f"{where}: sigma_{ch} must be finite and > 0; bad at rows "
+                    f"{_rows(bad)}."
+                )
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "sigma", sigma)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The observed channels, in `CHANNELS` order."""
+        return tuple(c for c in CHANNELS if c in self.values)
+
+    @property
+    def num_observations(self) -> int:
+        """Number of finite observed values over all channels."""
+        return int(sum(np.sum(np.isfinite(v)) for v in self.values.values()))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RangeData:
+    """Observations of one or many flights: the input of [`jaxflight.fit`][].
+
+    **Fields:**
+
+    - `flights`: tuple of [`FlightData`][].
+    - `case`: the shared case (known coefficients, starting guesses of the free ones),
+      used by flights whose own `case` is `None`.
+    - `source`: where the data came from (for messages).
+    """
+
+    flights: tuple[FlightData, ...]
+    case: Case | None = None
+    source: str = "<memory>"
+
+    def __post_init__(self):
+        flights = tuple(self.flights)
+        if not flights:
+            raise ObservationError(f"{self.source}: no flights.")
+        names = [f.name for f in flights]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ObservationError(f"{self.source}: duplicate flight names {dup}.")
+        object.__setattr__(self, "flights", flights)
+
+    def __len__(self) -> int:
+        return len(self.flights)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Flight names."""
+        return tuple(f.name for f in self.flights)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Channels observed in any flight, in `CHANNELS` order."""
+        got = {c for f in self.flights for c in f.channels}
+        return tuple(c for c in CHANNELS if c in got)
+
+    def case_of(self, flight: FlightData) -> Case:
+        """The case that applies to `flight`."""
+        case = flight.case if flight.case is not None else self.case
+        if case is None:
+            raise ObservationError(
+                f"{self.source}: flight {flight.name!r} has no case. Give a shared case "
+                "(`case=` / `--case CASE.toml`) or a per-flight `case` column."
+            )
+        return case
+
+    def with_case(self, case: Case | None) -> "RangeData":
+        """A copy whose shared case is `case` (per-flight cases are kept)."""
+        return dataclasses.replace(self, case=case)
+
+
+# --------------------------------------------------------------------------- checks
+def _rows(idx, offset=0, limit=12) -> str:
+    idx = [int(i) + offset for i in idx]
+    s = ", ".join(map(str, idx[:limit]))
+    return s + (f", ... ({len(idx)} in all)" if len(idx) > limit else "")
+
+
+def _unknown(where, name, allowed, what):
+    close = difflib.get_close_matches(name, allowed, n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    return f"{where}: unknown {what} {name!r}.{hint} Known: {', '.join(allowed)}."
+
+
+def _check_times(where, time, rows=None):
+    bad = np.flatnonzero(~np.isfinite(time))
+    if bad.size:
+        lab = bad if rows is None else rows[bad]
+        raise ObservationError(f"{where}: time/distance is NaN or missing at rows {_rows(lab)}.")
+    bad = np.flatnonzero(np.diff(time) <= 0)
+    if bad.size:
+        lab = bad + 1 if rows is None else rows[bad + 1]
+        raise ObservationError(
+            f"{where}: times must be strictly increasing; not at rows {_rows(lab)} "
+            f"(e.g. {time[bad[0]]!r} then {time[bad[0] + 1]!r}). Sort the rows or fix the "
+            "flight labels."
+        )
+
+
+def _apply_missing(where, values, rows, missing):
+    """Report NaN observations (default) or keep them as masked values."""
+    if missing not in ("error", "mask"):
+        raise ValueError(f"`missing` must be 'error' or 'mask', got {missing!r}.")
+    for ch, v in values.items():
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size and missing == "error":
+            raise ObservationError(
+                f"{where}: channel {ch!r} is NaN or empty at rows {_rows(rows[bad])}. NaN rows "
+                "are never dropped silently: remove them, or read with missing='mask' "
+                "(`--missing mask`) to treat them as unobserved."
+            )
+    if not any(np.any(np.isfinite(v)) for v in values.values()):
+        raise ObservationError(f"{where}: no finite observation at all.")
+
+
+def _distance_to_time(case: Case, distance):
+    """Time (s) from distance along the trajectory (m), with the case's speed history."""
+    params = case.config.nondimensional()
+    return np.asarray(params.time_of(np.asarray(distance) / float(params.diameter)))
+
+
+# ----------------------------------------------------------------------------- CSV
+def _parse_float(text, where, row, col):
+    text = text.strip()
+    if text == "" or text.lower() in ("nan", "na"):
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ObservationError(f"{where}: row {row}, column {col!r}: not a number: {text!r}.") from None
+
+
+def read_csv(
+    path: str | Path,
+    case: Case | None = None,
+    *,
+    missing: str = "error",
+) -> RangeData:
+    """Read observations from a CSV file.
+
+    **Arguments:**
+
+    - `path`: CSV file. Lines starting with `#` are comments. The header names the
+      columns (any order): `flight` (optional; absent = one flight), `time` (s) or
+      `distance` (m), any of `alpha`, `beta`, `roll_angle` (rad), `roll_rate` (rad/s),
+      optional `sigma_<channel>` (per-row sigmas, same units) and optional `case` (path
+      of a per-flight case file, relative to the CSV; constant within a flight).
+    - `case`: the shared [`jaxflight.Case`][] (needed for flights without a `case` column
+      and to convert `distance` to time).
+    - `missing`: `"error"` (default) reports NaN/empty observations with their rows;
+      `"mask"` keeps them as unobserved values. Rows are never dropped silently.
+
+    Row numbers in messages count the header as row 1, like a spreadsheet.
+
+    **Returns:** [`RangeData`][].
+    """
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise ObservationError(f"Observation file {src!r} does not exist.")
+    lines = [(i + 1, ln) for i, ln in enumerate(path.read_text().splitlines())]
+    lines = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise ObservationError(f"{src}: empty file (no header).")
+    reader = csv.reader([ln for _, ln in lines])
+    rows = list(reader)
+    header = [h.strip() for h in rows[0]]
+    header_line = lines[0][0]
+    for h in header:
+        if h not in KNOWN_COLUMNS:
+            raise ObservationError(_unknown(src, h, KNOWN_COLUMNS, "column"))
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise ObservationError(f"{src}: duplicate columns {dup}.")
+    tcols = [c for c in _TIME_COLUMNS if c in header]
+    if len(tcols) != 1:
+        raise ObservationError(
+            f"{src}: need exactly one of the columns 'time' (s) or 'distance' (m); got "
+            f"{tcols or 'neither'} in header {header}."
+        )
+    chans = [c for c in CHANNELS if c in header]
+    if not chans:
+        raise ObservationError(
+            f"{src}: no observation column; give at least one of {', '.join(CHANNELS)} "
+            f"(header: {header})."
+        )
+    for sc in _SIGMA_COLUMNS:
+        if sc in header and sc[len("sigma_") :] not in header:
+            raise ObservationError(f"{src}: column {sc!r} without the channel it belongs to.")
+    col = {h: i for i, h in enumerate(header)}
+    body = rows[1:]
+    line_no = np.array([ln for ln, _ in lines[1:]])
+    if not body:
+        raise ObservationError(f"{src}: header only, no data rows.")
+    for r, ln in zip(body, line_no):
+        if len(r) != len(header):
+            raise ObservationError(
+                f"{src}: row {ln} has {len(r)} fields, the header {len(header)} (line "
+                f"{header_line})."
+            )
+    labels = [r[col["flight"]].strip() for r in body] if "flight" in col else ["1"] * len(body)
+    order = list(dict.fromkeys(labels))
+    flights = []
+    for name in order:
+        idx = np.array([i for i, lab in enumerate(labels) if lab == name])
+        where = f"{src}: flight {name!r}"
+        rows_f = line_no[idx]
+
+        def column(c, idx=idx, where=where):
+            return np.array(
+                [_parse_float(body[i][col[c]], where, line_no[i], c) for i in idx], dtype=float
+            )
+
+        fcase = None
+        if "case" in col:
+            paths = {body[i][col["case"]].strip() for i in idx}
+            if len(paths) != 1:
+                raise ObservationError(f"{where}: the 'case' column differs within the flight: {sorted(paths)}.")
+            (p,) = paths
+            if p:
+                fcase = load_case((path.parent / p) if not Path(p).is_absolute() else Path(p))
+        t = column(tcols[0])
+        if tcols[0] == "distance":
+            _check_times(where, t, rows_f)
+            use = fcase if fcase is not None else case
+            if use is None:
+                raise ObservationError(
+                    f"{where}: a 'distance' column needs the case (speed, drag) to convert to time."
+                )
+            t = _distance_to_time(use, t)
+        _check_times(where, t, rows_f)
+        values = {c: column(c) for c in chans}
+        _apply_missing(where, values, rows_f, missing)
+        sigma = {}
+        for c in chans:
+            sc = f"sigma_{c}"
+            if sc in col:
+                s = column(sc)
+                obs = np.isfinite(values[c])
+                bad = np.flatnonzero(obs & ~(np.isfinite(s) & (s > 0)))
+                if bad.size:
+                    raise ObservationError(
+                        f"{where}: {sc} must be finite and > 0 where {c!r} is observed; bad at "
+                        f"rows {_rows(rows_f[bad])}."
+                    )
+                sigma[c] = np.where(obs, s, 1.0)
+        flights.append(FlightData(name=name, time=t, values=values, sigma=sigma, case=fcase))
+    return RangeData(flights=tuple(flights), case=case, source=src)
+
+
+def write_csv(data: RangeData, path: str | Path) -> None:
+    """Write observations as CSV (`flight, time, <channels>, sigma_<channels>`).
+
+    Per-flight cases are not written (give the case on reading); NaN (masked) values
+    are written as empty cells.
+    """
+    chans = data.channels
+    sig = [c for c in chans if any(c in f.sigma for f in data.flights)]
+    header = ["flight", "time", *chans, *(f"sigma_{c}" for c in sig)]
+
+    def fmt(x):
+        return "" if not np.isfinite(x) else repr(float(x))
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for f in data.flights:
+            for i, t in enumerate(f.time):
+                row = [f.name, repr(float(t))]
+                row += [fmt(f.values[c][i]) if c in f.values else "" for c in chans]
+                row += [fmt(f.sigma[c][i]) if c in f.sigma else "" for c in sig]
+                w.writerow(row)
+
+
+# -------------------------------------------------------------------------- netCDF
+def write_netcdf(data: RangeData, path: str | Path) -> None:
+    """Write observations as netCDF (dimensions `flight`, `station`).
+
+    Variables `time` (s), the channels and `sigma_<channel>` have shape
+    (flight, station), padded with NaN after each flight's last station (a NaN `time`
+    marks padding). The shared case's TOML text is the global attribute `case`; per-flight
+    cases, if any, are the string variable `case` (flight,) (empty = shared).
+    """
+    import xarray as xr
+
+    n = max(f.time.size for f in data.flights)
+    nf = len(data.flights)
+
+    def pad(get):
+        out = np.full((nf, n), np.nan)
+        for i, f in enumerate(data.flights):
+            v = get(f)
+            if v is not None:
+                out[i, : v.size] = v
+        return out
+
+    variables = {"time": (("flight", "station"), pad(lambda f: f.time), {"units": "s"})}
+    for c in data.channels:
+        variables[c] = (("flight", "station"), pad(lambda f, c=c: f.values.get(c)), {"units": CHANNEL_UNITS[c]})
+        if any(c in f.sigma for f in data.flights):
+            variables[f"sigma_{c}"] = (
+                ("flight", "station"),
+                pad(lambda f, c=c: f.sigma.get(c)),
+                {"units": CHANNEL_UNITS[c]},
+            )
+    if any(f.case is not None for f in data.flights):
+        texts = [_case_text(f.case) if f.case is not None else "" for f in data.flights]
+        variables["case"] = (("flight",), np.array(texts, dtype=object))
+    attrs = {"format": "jaxflight range observations v1"}
+    if data.case is not None:
+        attrs["case"] = _case_text(data.case)
+    ds = xr.Dataset(variables, coords={"flight": np.array(data.names, dtype=object)}, attrs=attrs)
+    ds.to_netcdf(path, engine="netcdf4")
+
+
+def _case_text(case: Case) -> str:
+    return _dump_toml(case.data)
+
+
+def _dump_toml(data: dict) -> str:
+    """Minimal TOML writer for case dicts (tables of numbers, strings, lists, subtables)."""
+
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    out = []
+
+    def table(name, t):
+        simple = {k: v for k, v in t.items() if not isinstance(v, dict)}
+        nested = {k: v for k, v in t.items() if isinstance(v, dict)}
+        if simple or not nested:
+            out.append(f"[{name}]")
+            out.extend(f"{k} = {val(v)}" for k, v in simple.items())
+            out.append("")
+        for k, v in nested.items():
+            table(f"{name}.{k}", v)
+
+    for name, t in data.items():
+        table(name, t)
+    return "\n".join(out)
+
+
+def read_netcdf(path: str | Path, case: Case | None = None, *, missing: str = "error") -> RangeData:
+    """Read observations written by [`write_netcdf`][] (or laid out the same way).
+
+    The shared case is `case` if given, else the file's global attribute `case`.
+    `missing` as in [`read_csv`][]; padding (NaN `time` after a flight's last station)
+    is layout, not missing data.
+    """
+    import xarray as xr
+
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise ObservationError(f"Observation file {src!r} does not exist.")
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        ds = ds.load()
+    for v in ds.data_vars:
+        if v not in KNOWN_COLUMNS:
+            raise ObservationError(_unknown(src, str(v), KNOWN_COLUMNS, "variable"))
+    if "time" not in ds:
+        raise ObservationError(f"{src}: no 'time' variable (s).")
+    chans = [c for c in CHANNELS if c in ds]
+    if not chans:
+        raise ObservationError(f"{src}: no observation variable; give one of {', '.join(CHANNELS)}.")
+    if case is None and "case" in ds.attrs:
+        case = parse_case(str(ds.attrs["case"]), source=f"{src}:case")
+    time = np.atleast_2d(np.asarray(ds["time"].values, dtype=float))
+    names = [str(x) for x in ds["flight"].values] if "flight" in ds.coords else [str(i + 1) for i in range(time.shape[0])]
+    flights = []
+    for i, name in enumerate(names):
+        where = f"{src}: flight {name!r}"
+        t = time[i]
+        n = t.size
+        while n > 0 and not np.isfinite(t[n - 1]):
+            n -= 1
+        rows = np.arange(n)
+        t = t[:n]
+        _check_times(where + " (rows count stations from 0)", t, rows)
+        values = {c: np.atleast_2d(np.asarray(ds[c].values, dtype=float))[i, :n] for c in chans}
+        _apply_missing(where + " (rows count stations from 0)", values, rows, missing)
+        sigma = {}
+        for c in chans:
+            if f"sigma_{c}" in ds:
+                s = np.atleast_2d(np.asarray(ds[f"sigma_{c}"].values, dtype=float))[i, :n]
+                sigma[c] = np.where(np.isfinite(values[c]), s, 1.0)
+        fcase = None
+        if "case" in ds.data_vars:
+            text = str(ds["case"].values[i])
+            if text:
+                fcase = parse_case(text, source=f"{where}:case")
+        flights.append(FlightData(name=name, time=t, values=values, sigma=sigma, case=fcase))
+    return RangeData(flights=tuple(flights), case=case, source=src)
+
+
+def read_observations(
+    path: str | Path, case: Case | None = None, *, missing: str = "error"
+) -> RangeData:
+    """Read observations from CSV (`.csv`) or netCDF (`.nc`, `.nc4`, `.cdf`) by extension.
+
+    See [`read_csv`][] and [`read_netcdf`][] for the layouts.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix == ".csv":
+        return read_csv(path, case, missing=missing)
+    if suffix in (".nc", ".nc4", ".cdf", ".netcdf"):
+        return read_netcdf(path, case, missing=missing)
+    raise ObservationError(
+        f"Cannot tell the format of {str(path)!r}: use a .csv or .nc file name."
+    )
+
+
+def write_observations(data: RangeData, path: str | Path) -> None:
+    """Write observations as CSV or netCDF, chosen by the file extension."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".csv":
+        return write_csv(data, path)
+    if suffix in (".nc", ".nc4", ".cdf", ".netcdf"):
+        return write_netcdf(data, path)
+    raise ObservationError(f"Cannot tell the format of {str(path)!r}: use .csv or .nc.")
+
+
+def from_arrays(
+    time: Sequence[np.ndarray],
+    values: Sequence[Mapping[str, np.ndarray]],
+    *,
+    case: Case | None = None,
+    names: Sequence[str] | None = None,
+    sigma: Sequence[Mapping[str, np.ndarray]] | None = None,
+) -> RangeData:
+    """Build [`RangeData`][] from per-flight arrays (times in s, channels in rad, rad/s)."""
+    nf = len(time)
+    names = [str(i + 1) for i in range(nf)] if names is None else [str(n) for n in names]
+    sigma = [{}] * nf if sigma is None else sigma
+    if not (len(values) == len(names) == len(sigma) == nf):
+        raise ValueError("`time`, `values`, `names` and `sigma` need one entry per flight.")
+    return RangeData(
+        flights=tuple(
+            FlightData(name=n, time=np.asarray(t), values=v, sigma=s)
+            for n, t, v, s in zip(names, time, values, sigma)
+        ),
+        case=case,
+    )

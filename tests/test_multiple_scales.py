@@ -1,0 +1,184 @@
+"""Multiple-scales approximations (cruciform paper ch. III–IV) against the integrated models.
+
+The scaling tests measure the exponent of the approximation error in the modal amplitude ε:
+the linear (order-1) solution misses the O(ε³) cubic response, so its error ∝ ε³; the
+O(ε³) solutions (eq. 3.19 away from resonance, eq. 3.25 + slow flow at resonance) leave an
+O(ε⁵) error. Slopes are fitted to log(error) vs log(ε).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxflight as jf
+from jaxflight._analysis.multiple_scales import (
+    linear_matrix,
+    modal_frequencies,
+    resonant_gain,
+    resonant_spin,
+)
+from jaxflight._analysis.nonresonant import nonresonant_initial_modes, nonresonant_yaw
+from jaxflight._analysis.resonant import (
+    resonant_initial_modes,
+    resonant_phase_flow,
+    resonant_saddle,
+    resonant_separatrix,
+    resonant_yaw,
+)
+
+EPS = (0.01, 0.02, 0.04)
+DURATION = 6.0  # s, ≈ 5400 calibers, ≈ 30 nutation cycles
+TS = jnp.linspace(0.0, DURATION, 241)
+
+
+def _slope(eps, err):
+    return np.polyfit(np.log(eps), np.log(err), 1)[0]
+
+
+def _numerical(params, init):
+    sol = jf.simulate(
+        jf.PrescribedRoll(), params, init, duration=DURATION, ts=TS, rtol=1e-12, atol=1e-15
+    )
+    assert bool(sol.succeeded)
+    return sol.xi
+
+
+def _initial(params, eps, roll_rate):
+    return jf.ModalInitialState(
+        k1=eps, k2=0.5 * eps, theta1=0.3, theta2=1.1, roll_angle=0.2, roll_rate=roll_rate
+    )
+
+
+def test_linear_matrix_is_the_core_linearisation(table1_params):
+    p = table1_params
+    pbar = 0.004
+
+    def f(y):
+        dxi, dmu = jf.yaw_rates(y[0], y[1], pbar, 1.0 + 0j, p, nonlinear=False)
+        return jnp.stack([dxi, dmu])
+
+    jac = jax.jacfwd(f, holomorphic=True)(jnp.array([0.0j, 0.0j]))
+    np.testing.assert_allclose(linear_matrix(p, pbar), jac, rtol=1e-12, atol=1e-20)
+
+
+def test_paper_formulas_close_to_exact(table1_params):
+    p = table1_params
+    pr = resonant_spin(p)
+    assert abs(pr - resonant_spin(p, exact=False)) / pr < 1e-3
+    for a, b in zip(modal_frequencies(p, pr), modal_frequencies(p, pr, exact=False)):
+        assert abs(a - b) / abs(a) < 1e-3
+    g, gp = resonant_gain(p, pr), resonant_gain(p, pr, exact=False)
+    assert abs(g - gp) / abs(gp) < 0.01
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.75])
+def test_nonresonant_error_scaling(table1_params, factor):
+    p = table1_params
+    rr = float(p.roll_rate_of(factor * resonant_spin(p)))
+    errs = {1: [], 3: []}
+    for eps in EPS:
+        init = _initial(p, eps, rr)
+        xi_num = _numerical(p, init)
+        xi0, dxi0, _, _ = init.resolve(p)
+        K1, K2 = nonresonant_initial_modes(p, xi0, dxi0 * p.speed / p.diameter, rr, roll_angle=0.2)
+        for order in (1, 3):
+            xa = nonresonant_yaw(p, rr, K1, K2, TS, roll_angle=0.2, order=order)
+            errs[order].append(float(jnp.max(jnp.abs(xa - xi_num))))
+    s1, s3 = _slope(EPS, errs[1]), _slope(EPS, errs[3])
+    assert abs(s1 - 3.0) < 0.25, (s1, errs)
+    assert abs(s3 - 5.0) < 0.5, (s3, errs)
+    assert errs[3][0] < 0.01 * errs[1][0]
+
+
+def test_resonant_error_scaling(table1_params):
+    p = table1_params
+    rr = float(p.roll_rate_of(resonant_spin(p)))
+    err_res, err_lin = [], []
+    for eps in EPS:
+        init = _initial(p, eps, rr)
+        xi_num = _numerical(p, init)
+        xi0, dxi0, _, _ = init.resolve(p)
+        xr0 = dxi0 * p.speed / p.diameter
+        K1, K2 = resonant_initial_modes(p, xi0, xr0, rr, roll_angle=0.2)
+        xa = resonant_yaw(p, rr, K1, K2, TS, roll_angle=0.2)
+        err_res.append(float(jnp.max(jnp.abs(xa - xi_num))))
+        L1, L2 = nonresonant_initial_modes(p, xi0, xr0, rr * 1.0, roll_angle=0.2)
+        xl = nonresonant_yaw(p, rr, L1, L2, TS, roll_angle=0.2, order=1)
+        err_lin.append(float(jnp.max(jnp.abs(xl - xi_num))))
+    s_res, s_lin = _slope(EPS, err_res), _slope(EPS, err_lin)
+    assert abs(s_lin - 3.0) < 0.3, (s_lin, err_lin)
+    assert abs(s_res - 5.0) < 0.5, (s_res, err_res)
+    assert err_res[-1] < 0.05 * err_lin[-1]
+
+
+def test_paper_resonant_formula_sign(table1_params):
+    """Eq. 3.25 with the sign of eq. 3.17 (−χ₁) beats the printed sign (+χ₁)."""
+    p = table1_params
+    rr = float(p.roll_rate_of(resonant_spin(p)))
+    eps = 0.04
+    init = _initial(p, eps, rr)
+    xi_num = _numerical(p, init)
+    xi0, dxi0, _, _ = init.resolve(p)
+    K1, K2 = resonant_initial_modes(p, xi0, dxi0 * p.speed / p.diameter, rr, roll_angle=0.2)
+    x1 = resonant_yaw(p, rr, K1, K2, TS, roll_angle=0.2, order=1)
+    x3 = resonant_yaw(p, rr, K1, K2, TS, roll_angle=0.2)
+    printed = x1 - (x3 - x1)
+    assert jnp.max(jnp.abs(x3 - xi_num)) < 0.3 * jnp.max(jnp.abs(printed - xi_num))
+
+
+def test_separatrix_divides_growth_from_decay(table1_params):
+    """Fig. 11: nutation starting above the separatrix grows, below it decays (slow flow
+    and the integrated prescribed-roll model agree)."""
+    p = table1_params
+    u_star, b_star = resonant_saddle(p)
+    assert abs(float(b_star) - np.pi / 2) < 1e-9
+    np.testing.assert_allclose(resonant_phase_flow(jnp.stack([u_star, b_star]), p), 0, atol=1e-15)
+    u, b = resonant_separatrix(p, n_points=200)
+    assert np.all(np.isfinite(u)) and np.all(u >= 0)
+    # One branch heads to larger β, one to smaller: together they bracket β*.
+    assert float(jnp.max(b)) > b_star + 0.3 and float(jnp.min(b)) < b_star - 0.3
+
+    rr = float(p.roll_rate_of(resonant_spin(p)))
+    peaks = []
+    for fac in (0.7, 1.4):
+        k1 = float(jnp.sqrt(fac * u_star))
+        init = jf.ModalInitialState(k1=k1, roll_angle=float(b_star) / 4, roll_rate=rr)
+        sol = jf.simulate(
+            jf.PrescribedRoll(), p, init, duration=2 * DURATION, ts=2 * TS, rtol=1e-12, atol=1e-15
+        )
+        peaks.append(float(jnp.max(jnp.abs(sol.xi[-40:]))) / k1)
+    assert peaks[0] < 0.5 < 2.0 < peaks[1], peaks
+
+
+def test_jit_vmap_grad(table1_params):
+    p = table1_params
+    rr = float(p.roll_rate_of(2 * resonant_spin(p)))
+    ts = jnp.linspace(0.0, 1.0, 11)
+
+    def final_aoa(k):
+        return jnp.abs(nonresonant_yaw(p, rr, k + 0j, 0.3 * k + 0j, ts)[-1])
+
+    ks = jnp.array([0.02, 0.05, 0.1])
+    batched = jax.jit(jax.vmap(final_aoa))(ks)
+    np.testing.assert_allclose(batched, [final_aoa(k) for k in ks], rtol=1e-12)
+    g = jax.grad(final_aoa)(0.05)
+    h = 1e-6
+    fd = (final_aoa(0.05 + h) - final_aoa(0.05 - h)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-6)
+
+
+
+@pytest.mark.slow
+def test_resonant_grad(table1_params):
+    p = table1_params
+    ts = jnp.linspace(0.0, 1.0, 11)
+    h = 1e-6
+    rr_res = float(p.roll_rate_of(resonant_spin(p)))
+
+    def res_aoa(k):
+        return jnp.abs(resonant_yaw(p, rr_res, k + 0j, 0j, ts)[-1])
+
+    g = jax.grad(res_aoa)(0.1)
+    fd = (res_aoa(0.1 + h) - res_aoa(0.1 - h)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
