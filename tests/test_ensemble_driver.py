@@ -134,6 +134,17 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     assert_same(run3, again)
     again.close()
     assert not run_dir.exists()
+    # Partly finished run directory (chunks 1 and 3 missing): only those are computed.
+    ds = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, keep_chunks=True)
+    ds.close()
+    out.unlink()
+    for i in (1, 3):
+        (run_dir / f"chunk_{i:06d}.nc").unlink()
+    report = {}
+    partial = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, resume=True, report=report)
+    assert report["computed"] == [1, 3] and report["skipped"] == [0, 2, 4]
+    assert_same(run3, partial)
+    partial.close()
     # A different study cannot resume this directory.
     run_dir.mkdir()
     (run_dir / "manifest.json").write_text(json.dumps({"fingerprint": "other", "job": {}}))
@@ -141,6 +152,7 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
         run_ensemble(case, n_samples=13, seed=8, chunk_size=3, settings=SETTINGS, out=out, resume=True)
 
 
+@pytest.mark.slow
 def test_resume_after_kill_equals_uninterrupted(case, case_file, tmp_path):
     """Kill `jaxflight mc` once its first chunk file appears, resume, compare exactly."""
     out = tmp_path / "killed.nc"
@@ -206,7 +218,8 @@ def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
     good = np.setdiff1d(np.arange(16), bad)
     for name in ("max_total_aoa", "final_roll_rate", "final_xi", "result", "stop_time", "lock_in"):
         np.testing.assert_array_equal(np.asarray(getattr(with_bad, name))[good], np.asarray(getattr(without, name))[good])
-    np.testing.assert_array_equal(np.asarray(with_bad.max_total_aoa)[good], ds["max_total_aoa"].values[good])
+    # Same numbers as the driver's run (a separately compiled program: equal to rounding).
+    np.testing.assert_allclose(np.asarray(with_bad.max_total_aoa)[good], ds["max_total_aoa"].values[good], rtol=1e-12)
     assert np.all(np.asarray(without.result)[bad] == 0)
 
 

@@ -1,0 +1,135 @@
+"""Induced rolling motion under prescribed epicyclic yaw: eqs. 4.9–4.21 (ch. IV).
+
+The yaw is `ξ = K₁e^{iψ₁} + K₂e^{iψ₂}` with constant `K_j` and `ψ_j' = ω_j(p̄)` (the
+[`jaxflight.InducedRoll`][] model). Then
+`Im(ξ⁴e^{−4iφ}) = Σ_{a+b=4} Im(C_ab e^{iΦ_ab})`, `C_ab = binom(4,a) K₁^a K₂^b`,
+`Φ_ab = aψ₁ + bψ₂ − 4φ`, `Φ_ab' = Ω_ab = aω₁ + bω₂ − 4p̄`. Each term is singular at
+`p̄ = (aω₁ + bω₂)/4`: `ω₁` (a=4), `(3ω₁+ω₂)/4` (one-half resonance, a=3),
+`(ω₁+ω₂)/2 ≈ 0` (zero spin, a=2, eq. 4.12) and two negative-spin rates (a=1, 0).
+"""
+
+import functools
+
+import diffrax
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import ComplexScalarLike, FloatVector, RealScalarLike
+from .._parameters import NondimensionalParameters
+
+_TERMS = ((4, 0, 1.0), (3, 1, 4.0), (2, 2, 6.0), (1, 3, 4.0), (0, 4, 1.0))
+
+
+def _rates(params, pbar):
+    return params.epicyclic_rates(pbar)
+
+
+def _omegas(params, pbar):
+    w1, w2 = _rates(params, pbar)
+    return jnp.stack([a * w1 + b * w2 - 4 * pbar for a, b, _ in _TERMS])
+
+
+def _singular(params, pbar):
+    w1, w2 = _rates(params, pbar)
+    return jnp.stack([(a * w1 + b * w2) / 4 for a, b, _ in _TERMS])
+
+
+def _active(params, pbar, matched):
+    """One-hot weight of the term treated as resonant: the nearest singular spin (matching
+    midway between singular roll rates, as in the paper)."""
+    if not matched:
+        return jnp.zeros(len(_TERMS))
+    dist = jnp.abs(pbar - _singular(params, pbar))
+    return jax.nn.one_hot(jnp.argmin(dist), len(_TERMS))
+
+
+def induced_roll_slow_flow(pbar0, phases, params, amps, args, *, matched=True):
+    """`p̄₀'` of the slow spin (eqs. 4.9, 4.13, 4.16, 4.18, 4.21), per caliber².
+
+    `p̄₀' = k_a⁻²(C*_ℓ0 + C*_ℓp p̄₀) + C*_D p̄₀ + σ₁ |C_r| sin(Φ_r + arg C_r)` with
+    `σ₁ = k_a⁻² C*_ℓγδ⁴` and r the active (nearest-singular) term; nonresonant (eq. 4.9)
+    when `matched=False`. Near `p̄ = ω₁` this is eq. 4.21:
+    `σ₁k₁⁴ sin 4(θ₁ − φ₀ − λT₂)` with `Φ = 4(ψ̂₁ − φ)` and the detuning `λ = p̄₀ − ω₁`.
+    """
+    absc, argc = amps
+    drive = params.ka2 * (params.Cl0 + params.Clp * pbar0) + params.CD * pbar0
+    w = _active(params, pbar0, matched)
+    induced = params.ka2 * params.Clgd4 * jnp.sum(w * absc * jnp.sin(phases + argc))
+    return drive + induced
+
+
+@functools.partial(jax.jit, static_argnames=("matched", "rtol", "atol"))
+def induced_roll_rate(
+    params: NondimensionalParameters,
+    K1: ComplexScalarLike,
+    K2: ComplexScalarLike,
+    t: FloatVector,
+    *,
+    roll_rate0: RealScalarLike = 0.0,
+    roll_angle0: RealScalarLike = 0.0,
+    matched: bool = True,
+    rtol: float = 1e-9,
+    atol: float = 1e-12,
+):
+    """Roll rate under prescribed epicyclic yaw by multiple scales (eqs. 4.9–4.21).
+
+    `p̄ = p̄₀(s) + p̄₂(s)`: the slow spin `p̄₀` obeys [`induced_roll_slow_flow`][] (integrated
+    with diffrax together with the five phases `Φ_ab`); the other four terms give the
+    oscillation `p̄₂ = −σ₁ Σ |C_ab| cos(Φ_ab + arg C_ab)/Ω_ab` (eq. 4.10 / 4.15 / 4.17 /
+    4.19). `matched=True` gives the paper's "matched" solution through resonance
+    (eq. 4.20–4.21: each singular term is switched into the slow flow while `p̄₀` is nearer
+    its singular rate than any other); `matched=False` gives the nonresonant eq. 4.11,
+    valid only away from the singular rates.
+
+    Paper corrections: eq. 4.14 should read `e^{2i(ψ₁ + ψ₂ − 2φ)}` (not `ψ₁ − ψ₂`); the
+    zero-spin singular rate in the text after 4.15 is `(ω₁ + ω₂)/2`, not `ω₁ + ω₂`; eq. 4.19
+    lacks the factor σ₁ on its last two terms; eq. 4.11 writes `e^{σ₂T₂}` terms that
+    solve eq. 4.9 (not eq. 4.7).
+
+    **Arguments:**
+
+    - `params`: [`jaxflight.NondimensionalParameters`][] (constant speed).
+    - `K1`, `K2`: constant nutation and precession modal vectors, rad (ψ_j(0) = 0).
+    - `t`: increasing times, s, starting at 0.
+    - `roll_rate0`: p(0), rad/s. `roll_angle0`: φ(0), rad.
+    - `matched`, `rtol`, `atol`: see above; tolerances of the slow-flow integration.
+
+    **Returns:** `(p, p0)`: the roll rate p(t) and its slow part p₀(t), rad/s.
+    """
+    s = params.arclength_of(jnp.asarray(t, dtype=float))
+    k1c, k2c = jnp.asarray(K1) + 0j, jnp.asarray(K2) + 0j
+    coeffs = jnp.stack([m * k1c**a * k2c**b for a, b, m in _TERMS])
+    amps = (jnp.abs(coeffs), jnp.angle(coeffs))
+    sig = params.ka2 * params.Clgd4
+    phases0 = -4 * jnp.asarray(roll_angle0, dtype=float) * jnp.ones(len(_TERMS))
+
+    def oscillation(pbar0, phases):
+        w = _active(params, pbar0, matched)
+        om = _omegas(params, pbar0)
+        return -sig * jnp.sum((1 - w) * amps[0] * jnp.cos(phases + amps[1]) / om, axis=0)
+
+    pbar_init = params.pbar_of(jnp.asarray(roll_rate0, dtype=float))
+    # p̄(0) = p̄₀(0) + p̄₂(0): two fixed-point passes match the initial roll rate.
+    pbar0_init = pbar_init
+    for _ in range(2):
+        pbar0_init = pbar_init - oscillation(pbar0_init, phases0)
+
+    def rhs(_, y, args):
+        pbar0, phases = y[0], y[1:]
+        dp = induced_roll_slow_flow(pbar0, phases, params, amps, None, matched=matched)
+        return jnp.concatenate([dp[None], _omegas(params, pbar0)])
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rhs),
+        diffrax.Tsit5(),
+        0.0,
+        s[-1],
+        None,
+        jnp.concatenate([pbar0_init[None], phases0]),
+        saveat=diffrax.SaveAt(ts=s),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        max_steps=200_000,
+    )
+    pbar0 = sol.ys[:, 0]
+    osc = jax.vmap(oscillation)(pbar0, sol.ys[:, 1:])
+    return params.roll_rate_of(pbar0 + osc), params.roll_rate_of(pbar0)
