@@ -13,9 +13,9 @@ from ._aerodynamics import (
     convert_rate_derivatives as convert_rate_derivatives,
 )
 from ._atmosphere import (
+    ISA1976 as ISA1976,
     AbstractAtmosphere as AbstractAtmosphere,
     ExponentialAtmosphere as ExponentialAtmosphere,
-    ISA1976 as ISA1976,
 )
 from ._case import Case as Case, load_case as load_case, parse_case as parse_case, table1 as table1
 from ._flight import FlightCondition as FlightCondition

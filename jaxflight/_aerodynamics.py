@@ -153,10 +153,14 @@ class Aerodynamics(eqx.Module):
 
     def at(self, mach: Float[ArrayLike, ""] | None) -> "Aerodynamics":
         """All coefficients evaluated at Mach number `mach` (scalars, `CNa` filled in)."""
-        vals = {n: _eval(getattr(self, n), mach) for n in COEFFICIENT_NAMES if n not in ("CNa", "CLa")}
+        vals = {
+            n: _eval(getattr(self, n), mach) for n in COEFFICIENT_NAMES if n not in ("CNa", "CLa")
+        }
         cla = None if self.CLa is None else _eval(self.CLa, mach)
         cna = vals["CD"] + cla if self.CNa is None else _eval(self.CNa, mach)
-        return Aerodynamics(CNa=cna, CLa=cla, trim=jnp.asarray(self.trim, dtype=jnp.result_type(complex)), **vals)
+        return Aerodynamics(
+            CNa=cna, CLa=cla, trim=jnp.asarray(self.trim, dtype=jnp.result_type(complex)), **vals
+        )
 
     def replace(self, **changes) -> "Aerodynamics":
         """A copy with the named coefficients replaced (names as in `COEFFICIENT_NAMES`)."""

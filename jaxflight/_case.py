@@ -57,7 +57,16 @@ _INITIAL_KEYS = (
     "roll_rate",
     "twist",
 )
-_RUN_KEYS = ("model", "duration", "save_interval", "aoa_limit", "rtol", "atol", "max_steps", "solver")
+_RUN_KEYS = (
+    "model",
+    "duration",
+    "save_interval",
+    "aoa_limit",
+    "rtol",
+    "atol",
+    "max_steps",
+    "solver",
+)
 _SOLVERS = {
     "tsit5": diffrax.Tsit5,
     "dopri5": diffrax.Dopri5,
@@ -195,23 +204,35 @@ def _flight(t):
         return FlightCondition(
             speed=float(_number("flight", "speed", t["speed"], positive=True)),
             density=float(_number("flight", "density", t["density"], positive=True)),
-            sound_speed=None if a is None else float(_number("flight", "sound_speed", a, positive=True)),
+            sound_speed=None
+            if a is None
+            else float(_number("flight", "sound_speed", a, positive=True)),
             path_angle_rate=rate,
         )
     for k in ("mach", "altitude"):
         if k not in t:
-            raise _err("flight", k, "missing: give `mach` and `altitude` (m), or `speed` and `density`.")
+            raise _err(
+                "flight", k, "missing: give `mach` and `altitude` (m), or `speed` and `density`."
+            )
     atm_name = t.get("atmosphere", "isa1976")
     if atm_name == "isa1976":
         for k in ("scale_height", "sea_level_density", "sound_speed"):
             if k in t:
-                raise _err("flight", k, "only used with atmosphere = \"exponential\".")
+                raise _err("flight", k, 'only used with atmosphere = "exponential".')
         atm = ISA1976()
     elif atm_name == "exponential":
-        kw = {k: float(_number("flight", k, t[k], positive=True)) for k in ("scale_height", "sea_level_density", "sound_speed") if k in t}
+        kw = {
+            k: float(_number("flight", k, t[k], positive=True))
+            for k in ("scale_height", "sea_level_density", "sound_speed")
+            if k in t
+        }
         atm = ExponentialAtmosphere(**kw)
     else:
-        raise _err("flight", "atmosphere", f"unknown atmosphere {atm_name!r}; use \"isa1976\" or \"exponential\".")
+        raise _err(
+            "flight",
+            "atmosphere",
+            f'unknown atmosphere {atm_name!r}; use "isa1976" or "exponential".',
+        )
     mach = float(_number("flight", "mach", t["mach"], positive=True))
     alt = float(_number("flight", "altitude", t["altitude"]))
     try:
@@ -232,7 +253,7 @@ def _aero(t):
     aero = Aerodynamics(**kw)
     norm = t.get("rate_normalization", "pd/V")
     if norm not in ("pd/V", "pd/2V"):
-        raise _err("aero", "rate_normalization", f"must be \"pd/V\" or \"pd/2V\", got {norm!r}.")
+        raise _err("aero", "rate_normalization", f'must be "pd/V" or "pd/2V", got {norm!r}.')
     return convert_rate_derivatives(aero, source=norm)
 
 
@@ -256,17 +277,25 @@ def _initial(t, flight: FlightCondition, vehicle: Vehicle):
     if direct:
         for k in ("xi", "xi_rate"):
             if k not in t:
-                raise _err("initial", k, "missing: the direct form needs both xi and xi_rate ([re, im]).")
+                raise _err(
+                    "initial", k, "missing: the direct form needs both xi and xi_rate ([re, im])."
+                )
         return DirectInitialState(
             xi=_complex("initial", "xi", t["xi"]),
             xi_rate=_complex("initial", "xi_rate", t["xi_rate"]),
             roll_angle=angle,
             roll_rate=rate,
         )
-    vals = {k: float(_number("initial", k, t.get(k, 0.0))) for k in ("k1", "k2", "theta1", "theta2")}
+    vals = {
+        k: float(_number("initial", k, t.get(k, 0.0))) for k in ("k1", "k2", "theta1", "theta2")
+    }
     for k in ("k1", "k2"):
         if vals[k] < 0:
-            raise _err("initial", k, f"modal amplitudes are >= 0 rad (shift the phase instead), got {vals[k]}.")
+            raise _err(
+                "initial",
+                k,
+                f"modal amplitudes are >= 0 rad (shift the phase instead), got {vals[k]}.",
+            )
     return ModalInitialState(**vals, roll_angle=angle, roll_rate=rate)
 
 
@@ -279,7 +308,9 @@ def _run(t):
         kw["model"] = t["model"]
     if "solver" in t:
         if t["solver"] not in _SOLVERS:
-            raise _err("run", "solver", f"unknown solver {t['solver']!r}; known: {', '.join(_SOLVERS)}.")
+            raise _err(
+                "run", "solver", f"unknown solver {t['solver']!r}; known: {', '.join(_SOLVERS)}."
+            )
         kw["solver"] = t["solver"]
     for k in ("duration", "save_interval", "aoa_limit", "rtol", "atol"):
         if k in t:
@@ -288,7 +319,9 @@ def _run(t):
         kw["max_steps"] = _number("run", "max_steps", t["max_steps"], positive=True, integer=True)
     run = RunSettings(**kw)
     if run.save_interval > run.duration:
-        raise _err("run", "save_interval", f"{run.save_interval} s exceeds the duration {run.duration} s.")
+        raise _err(
+            "run", "save_interval", f"{run.save_interval} s exceeds the duration {run.duration} s."
+        )
     return run
 
 
@@ -307,7 +340,9 @@ def parse_case(data: dict | str, *, source: str = "<string>") -> Case:
         if table not in _TABLES:
             close = difflib.get_close_matches(table, _TABLES, n=1)
             hint = f" Did you mean [{close[0]}]?" if close else ""
-            raise CaseError(f"{source}: unknown table [{table}].{hint} Tables: {', '.join(_TABLES)}.")
+            raise CaseError(
+                f"{source}: unknown table [{table}].{hint} Tables: {', '.join(_TABLES)}."
+            )
     for table in ("vehicle", "flight", "aero"):
         if table not in data:
             raise CaseError(f"{source}: missing required table [{table}].")
@@ -352,4 +387,3 @@ def table1() -> Case:
 
 
 __all__ = ["Case", "CaseError", "RunSettings", "load_case", "parse_case", "table1"]
-

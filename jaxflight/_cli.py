@@ -10,10 +10,17 @@ import time
 _SUBCOMMANDS: dict[str, str] = {}
 
 
-def _enable_x64():
+def _configure_jax():
+    """float64 for accuracy, and a persistent compilation cache for fast repeat runs."""
+    import os
+
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    cache = os.environ.get("JAXFLIGHT_CACHE_DIR", os.path.expanduser("~/.cache/jaxflight/jax"))
+    if cache:
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def _add_simulate(sub):
@@ -57,8 +64,12 @@ def _run_simulate(args) -> int:
         print(f"case            {case.source} (model: {case.run.model})")
         print(f"result          {info['result']} — {info['message']}")
         print(f"duration        {info['stop_time']:.3f} s simulated in {wall:.2f} s wall")
-        print(f"max total AoA   {info['max_total_aoa_deg']:.3f} deg at t = {info['time_of_max_total_aoa']:.3f} s")
-        print(f"final roll rate {info['final_roll_rate']:.3f} rad/s (p/ω₁ = {info['final_p_over_omega1']:.3f})")
+        print(
+            f"max total AoA   {info['max_total_aoa_deg']:.3f} deg at t = {info['time_of_max_total_aoa']:.3f} s"
+        )
+        print(
+            f"final roll rate {info['final_roll_rate']:.3f} rad/s (p/ω₁ = {info['final_p_over_omega1']:.3f})"
+        )
         for key in ("out", "plot"):
             if key in info:
                 print(f"wrote           {info[key]}")
@@ -70,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser = argparse.ArgumentParser(
-        prog="jaxflight", description="Differentiable yaw–roll dynamics of finned and spinning projectiles."
+        prog="jaxflight",
+        description="Differentiable yaw–roll dynamics of finned and spinning projectiles.",
     )
     parser.add_argument("--version", action="version", version=f"jaxflight {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -85,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `jaxflight` command."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    _enable_x64()
+    _configure_jax()
     from ._case import CaseError
 
     try:

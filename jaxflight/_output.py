@@ -77,7 +77,9 @@ def write_history(sol: FlightSolution, path: str | Path, *, attrs: dict | None =
         k: ("time", v, {"units": HISTORY_COLUMNS[k]}) for k, v in table.items() if k != "time"
     }
     ds = xr.Dataset(data_vars, coords={"time": ("time", table["time"], {"units": "s"})})
-    ds.attrs.update({k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in (attrs or {}).items()})
+    ds.attrs.update(
+        {k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in (attrs or {}).items()}
+    )
     ds.to_netcdf(path)
     return path
 

@@ -145,5 +145,7 @@ class Configuration(eqx.Module):
             path_rate=jnp.asarray(f.path_angle_rate, dtype=jnp.result_type(float)) * d / speed,
             diameter=d,
             speed=speed,
-            sound_speed=jnp.asarray(jnp.nan if f.sound_speed is None else f.sound_speed, dtype=jnp.result_type(float)),
+            sound_speed=jnp.asarray(
+                jnp.nan if f.sound_speed is None else f.sound_speed, dtype=jnp.result_type(float)
+            ),
         )

@@ -2,7 +2,6 @@
 
 import diffrax
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
@@ -176,7 +175,9 @@ def simulate(
     if is_concrete(ts) and is_concrete(duration):
         t_np = np.asarray(ts)
         if t_np.ndim != 1 or t_np.size == 0:
-            raise ValueError(f"`ts` must be a non-empty 1-D array of times, got shape {t_np.shape}.")
+            raise ValueError(
+                f"`ts` must be a non-empty 1-D array of times, got shape {t_np.shape}."
+            )
         if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(duration) * (1 + 1e-12):
             raise ValueError("`ts` must be increasing and lie within [0, duration] seconds.")
     y0 = model.initial_state(params, xi0, dxi0, phi0, pbar0)

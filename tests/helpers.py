@@ -25,7 +25,10 @@ def epicyclic_closed_form(params, xi0, dxi0, pbar, s):
     d/ds [ξ, μ] = A [ξ, μ]; eigen-decomposition in numpy (independent of the package's
     own linear theory), ξ(s) = Σ c_j v_j[0] e^{λ_j s}.
     """
-    p = {k: float(getattr(params, k)) for k in ("CNa", "CD", "Cma", "Cmq", "Cmad", "Cmpa", "kt2", "inertia_ratio")}
+    p = {
+        k: float(getattr(params, k))
+        for k in ("CNa", "CD", "Cma", "Cmq", "Cmad", "Cmpa", "kt2", "inertia_ratio")
+    }
     lift = p["CNa"] - p["CD"]
     big_p = p["inertia_ratio"] * pbar
     # ξ' = iμ − lift ξ

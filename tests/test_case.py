@@ -65,17 +65,24 @@ def test_missing_and_wrong_types():
 
 
 def test_flight_by_mach_altitude_and_exponential():
-    case = jf.parse_case(BASE.replace("speed = 246.83\ndensity = 0.66011", "mach = 0.78\naltitude = 6000.0"))
+    case = jf.parse_case(
+        BASE.replace("speed = 246.83\ndensity = 0.66011", "mach = 0.78\naltitude = 6000.0")
+    )
     assert float(case.config.flight.speed) == pytest.approx(246.83, rel=1e-5)
     exp = jf.parse_case(
-        BASE.replace("speed = 246.83\ndensity = 0.66011", 'mach = 2.0\naltitude = 7315.0\natmosphere = "exponential"\nsound_speed = 300.0')
+        BASE.replace(
+            "speed = 246.83\ndensity = 0.66011",
+            'mach = 2.0\naltitude = 7315.0\natmosphere = "exponential"\nsound_speed = 300.0',
+        )
     )
     assert float(exp.config.flight.density) == pytest.approx(1.225 / np.e, rel=1e-9)
     assert float(exp.config.flight.speed) == pytest.approx(600.0)
 
 
 def test_initial_forms_and_twist():
-    direct = jf.parse_case(BASE + "[initial]\nxi = [0.1, -0.05]\nxi_rate = [0.0, 1.0]\nroll_rate = 3.0\n")
+    direct = jf.parse_case(
+        BASE + "[initial]\nxi = [0.1, -0.05]\nxi_rate = [0.0, 1.0]\nroll_rate = 3.0\n"
+    )
     assert isinstance(direct.initial, jf.DirectInitialState)
     assert complex(direct.initial.xi) == 0.1 - 0.05j
     shell = jf.parse_case(BASE + "[initial]\nk1 = 0.01\ntwist = 20.0\n")
@@ -85,7 +92,11 @@ def test_initial_forms_and_twist():
 
 def test_rate_normalization_and_mach_table():
     case = jf.parse_case(
-        BASE.replace("Cmq = -50.0", 'Cmq = -100.0\nClp = -4.0\nCma = {mach = [0.5, 1.0], values = [-4.0, -5.0]}\nrate_normalization = "pd/2V"').replace("Cma = -4.2\n", "")
+        BASE.replace(
+            "Cmq = -50.0",
+            'Cmq = -100.0\nClp = -4.0\nCma = {mach = [0.5, 1.0], values = [-4.0, -5.0]}\nrate_normalization = "pd/2V"',
+        )
+        .replace("Cma = -4.2\n", "")
         .replace("density = 0.66011", "density = 0.66011\nsound_speed = 329.11")
     )
     a = case.config.aero
@@ -100,7 +111,9 @@ def test_rate_normalization_and_mach_table():
 
 
 def test_shell_data_cna_from_cla_cd():
-    case = jf.parse_case(BASE.replace("CNa = 4.3", "CLa = 2.75\nCD = 0.331").replace("Cma = -4.2", "Cma = 2.63"))
+    case = jf.parse_case(
+        BASE.replace("CNa = 4.3", "CLa = 2.75\nCD = 0.331").replace("Cma = -4.2", "Cma = 2.63")
+    )
     p = case.config.nondimensional()
     assert float(p.CNa / p.CD) == pytest.approx((2.75 + 0.331) / 0.331)
 

@@ -52,7 +52,9 @@ def test_simulate_netcdf(short_case, tmp_path, capsys):
 
 def test_simulate_bad_case(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[vehicle]\ndiameter = 0.2\nmass = 1\nIx = 1\nIyy = 1\n[flight]\nspeed=1\ndensity=1\n[aero]\nCNa=1\nCma=-1\n")
+    bad.write_text(
+        "[vehicle]\ndiameter = 0.2\nmass = 1\nIx = 1\nIyy = 1\n[flight]\nspeed=1\ndensity=1\n[aero]\nCNa=1\nCma=-1\n"
+    )
     assert main(["simulate", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "[vehicle] Iyy" in err and "Iy" in err

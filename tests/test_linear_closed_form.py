@@ -10,25 +10,50 @@ import jaxflight as jf
 from .helpers import epicyclic_closed_form, linear_config, rel_err
 
 
-@pytest.mark.parametrize("model", [jf.LinearTricyclic(), jf.CoupledYawRoll()], ids=["linear", "coupled"])
+@pytest.mark.parametrize(
+    "model", [jf.LinearTricyclic(), jf.CoupledYawRoll()], ids=["linear", "coupled"]
+)
 def test_linear_matches_epicyclic_30s(table1_case, model):
     # Issue 2: nonlinear coefficients zero, constant spin, full 30 s Table 1 flight,
     # ≤ 1e-8 relative (float64).
     config = linear_config(table1_case)
     params = config.nondimensional()
     p0 = 12.0  # rad/s, constant
-    init = jf.ModalInitialState(k1=0.1, k2=0.05, theta1=0.3, theta2=-1.1, roll_angle=0.2, roll_rate=p0)
-    sol = jf.simulate(model, config, init, duration=30.0, save_every=0.01, rtol=1e-12, atol=1e-14, solver=diffrax.Dopri8())
+    init = jf.ModalInitialState(
+        k1=0.1, k2=0.05, theta1=0.3, theta2=-1.1, roll_angle=0.2, roll_rate=p0
+    )
+    sol = jf.simulate(
+        model,
+        config,
+        init,
+        duration=30.0,
+        save_every=0.01,
+        rtol=1e-12,
+        atol=1e-14,
+        solver=diffrax.Dopri8(),
+    )
     assert int(sol.result) == jf.RESULTS.successful
     xi0, dxi0, _, pbar = (np.asarray(v) for v in init.resolve(params))
-    exact = epicyclic_closed_form(params, complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength))
+    exact = epicyclic_closed_form(
+        params, complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength)
+    )
     assert rel_err(sol.xi, exact) <= 1e-8
     # Roll angle grows linearly at constant spin.
-    np.testing.assert_allclose(sol.roll_angle, 0.2 + p0 * np.asarray(sol.time), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(
+        sol.roll_angle, 0.2 + p0 * np.asarray(sol.time), rtol=1e-12, atol=1e-9
+    )
     # The test can fail: a 0.1 % error in C_mα is far outside the tolerance.
     wrong = epicyclic_closed_form(
-        params.__class__(**{**{k: getattr(params, k) for k in params.__dataclass_fields__}, "Cma": params.Cma * 1.001}),
-        complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength),
+        params.__class__(
+            **{
+                **{k: getattr(params, k) for k in params.__dataclass_fields__},
+                "Cma": params.Cma * 1.001,
+            }
+        ),
+        complex(xi0),
+        complex(dxi0),
+        float(pbar),
+        np.asarray(sol.arclength),
     )
     assert rel_err(sol.xi, wrong) > 1e-4
 
@@ -46,8 +71,18 @@ def test_convergence_order(table1_case):
     ):
         errs = []
         for h in steps:
-            sol = jf.simulate(jf.LinearTricyclic(), config, init, duration=2.0, ts=jnp.array([2.0]), solver=solver, step_size=h)
-            exact = epicyclic_closed_form(params, complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength))
+            sol = jf.simulate(
+                jf.LinearTricyclic(),
+                config,
+                init,
+                duration=2.0,
+                ts=jnp.array([2.0]),
+                solver=solver,
+                step_size=h,
+            )
+            exact = epicyclic_closed_form(
+                params, complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength)
+            )
             errs.append(abs(complex(sol.xi[-1]) - exact[-1]))
         slope = np.polyfit(np.log(steps), np.log(errs), 1)[0]
         assert slope == pytest.approx(order, abs=0.25), (solver, errs)

@@ -12,8 +12,14 @@ from .helpers import rel_err
 def _run(case, xi, xi_rate, phi, p):
     init = jf.DirectInitialState(xi=xi, xi_rate=xi_rate, roll_angle=phi, roll_rate=p)
     return jf.simulate(
-        jf.CoupledYawRoll(), case.config, init, duration=6.0, save_every=0.01,
-        rtol=1e-11, atol=1e-13, solver=diffrax.Dopri8(),
+        jf.CoupledYawRoll(),
+        case.config,
+        init,
+        duration=6.0,
+        save_every=0.01,
+        rtol=1e-11,
+        atol=1e-13,
+        solver=diffrax.Dopri8(),
     )
 
 

@@ -15,7 +15,9 @@ TS = jnp.linspace(0.0, 1.5, 16)
 
 
 def _init(k1=0.12, roll_rate=6.0):
-    return jf.ModalInitialState(k1=k1, k2=0.03, theta1=0.4, theta2=1.0, roll_angle=0.1, roll_rate=roll_rate)
+    return jf.ModalInitialState(
+        k1=k1, k2=0.03, theta1=0.4, theta2=1.0, roll_angle=0.1, roll_rate=roll_rate
+    )
 
 
 @pytest.mark.parametrize("model", ALL_MODELS, ids=MODEL_IDS)
@@ -49,8 +51,19 @@ def _loss(table1_case, theta):
     cma, cmgd2, clgd4 = theta
     aero = table1_case.config.aero.replace(Cma=cma, Cmgd2=cmgd2, Clgd4=clgd4)
     config = jf.Configuration(table1_case.config.vehicle, table1_case.config.flight, aero)
-    init = jf.ModalInitialState(k1=0.2, k2=0.03, theta1=0.4, theta2=1.0, roll_angle=0.1, roll_rate=5.0)
-    sol = jf.simulate(jf.CoupledYawRoll(), config, init, duration=3.0, ts=jnp.linspace(0, 3.0, 31), rtol=1e-12, atol=1e-14, solver=diffrax.Dopri8())
+    init = jf.ModalInitialState(
+        k1=0.2, k2=0.03, theta1=0.4, theta2=1.0, roll_angle=0.1, roll_rate=5.0
+    )
+    sol = jf.simulate(
+        jf.CoupledYawRoll(),
+        config,
+        init,
+        duration=3.0,
+        ts=jnp.linspace(0, 3.0, 31),
+        rtol=1e-12,
+        atol=1e-14,
+        solver=diffrax.Dopri8(),
+    )
     return jnp.sum(sol.alpha**2 + 0.5 * sol.beta) + 1e-3 * jnp.sum(sol.roll_rate)
 
 
@@ -77,8 +90,13 @@ def test_grad_through_geometry_and_flight(table1_case):
         config = jf.Configuration(vehicle, flight, table1_case.config.aero)
         # Fixed steps: AD and central differences then differentiate the same smooth map.
         sol = jf.simulate(
-            jf.CoupledYawRoll(), config, _init(), duration=2.0, ts=jnp.array([2.0]),
-            step_size=0.002, solver=diffrax.Dopri8(),
+            jf.CoupledYawRoll(),
+            config,
+            _init(),
+            duration=2.0,
+            ts=jnp.array([2.0]),
+            step_size=0.002,
+            solver=diffrax.Dopri8(),
         )
         return sol.roll_rate[-1]
 

@@ -9,7 +9,12 @@ import jaxflight as jf
 
 @pytest.mark.parametrize(
     "field,value,match",
-    [("mass", -1.0, "mass"), ("Ix", float("nan"), "Ix"), ("Iy", 0.0, "Iy"), ("diameter", float("inf"), "diameter")],
+    [
+        ("mass", -1.0, "mass"),
+        ("Ix", float("nan"), "Ix"),
+        ("Iy", 0.0, "Iy"),
+        ("diameter", float("inf"), "diameter"),
+    ],
 )
 def test_bad_vehicle(field, value, match):
     kw = dict(diameter=0.273, mass=272.1, Ix=2.7, Iy=54.5)
@@ -37,7 +42,9 @@ def test_bad_simulate_arguments(table1_case):
     with pytest.raises(ValueError, match="aoa_limit"):
         jf.simulate(jf.CoupledYawRoll(), c.config, jf.ModalInitialState(k1=1.2), duration=1.0)
     with pytest.raises(ValueError, match="ts"):
-        jf.simulate(jf.CoupledYawRoll(), c.config, c.initial, duration=1.0, ts=jnp.array([0.5, 0.2]))
+        jf.simulate(
+            jf.CoupledYawRoll(), c.config, c.initial, duration=1.0, ts=jnp.array([0.5, 0.2])
+        )
     with pytest.raises(TypeError, match="model"):
         jf.simulate("coupled", c.config, c.initial, duration=1.0)
 
@@ -46,7 +53,9 @@ def test_divergence_is_reported_not_nan(table1_case):
     # NOTES/issue: with Table 1, k1 ≳ 0.27 rad grows past 1 rad within 2 s. The run stops
     # with `diverged`; outputs stay finite and hold the state at the stop.
     init = jf.ModalInitialState(k1=0.35, k2=0.0, roll_rate=0.0)
-    sol = jf.simulate(jf.CoupledYawRoll(), table1_case.config, init, duration=5.0, save_every=0.01, aoa_limit=1.0)
+    sol = jf.simulate(
+        jf.CoupledYawRoll(), table1_case.config, init, duration=5.0, save_every=0.01, aoa_limit=1.0
+    )
     assert int(sol.result) == jf.RESULTS.diverged
     assert float(sol.stop_time) < 5.0
     for arr in (sol.xi, sol.roll_rate, sol.time, sol.xi_rate):
@@ -54,12 +63,16 @@ def test_divergence_is_reported_not_nan(table1_case):
     assert not bool(np.all(sol.valid))
     assert float(np.max(sol.total_aoa)) > 1.0
     # A stable start of the same case does not diverge.
-    ok = jf.simulate(jf.CoupledYawRoll(), table1_case.config, jf.ModalInitialState(k1=0.1), duration=5.0)
+    ok = jf.simulate(
+        jf.CoupledYawRoll(), table1_case.config, jf.ModalInitialState(k1=0.1), duration=5.0
+    )
     assert int(ok.result) == jf.RESULTS.successful and bool(np.all(ok.valid))
 
 
 def test_max_steps_reported(table1_case):
-    sol = jf.simulate(jf.CoupledYawRoll(), table1_case.config, table1_case.initial, duration=5.0, max_steps=20)
+    sol = jf.simulate(
+        jf.CoupledYawRoll(), table1_case.config, table1_case.initial, duration=5.0, max_steps=20
+    )
     assert int(sol.result) == jf.RESULTS.max_steps_reached
     assert np.all(np.isfinite(np.asarray(sol.xi)))
     assert "max_steps" in jf.RESULTS.message(sol.result)
@@ -67,7 +80,9 @@ def test_max_steps_reported(table1_case):
 
 def test_nan_parameter_rejected_before_compiling(table1_case):
     params = table1_case.config.nondimensional()
-    bad = params.__class__(**{**{k: getattr(params, k) for k in params.__dataclass_fields__}, "Cmq": jnp.nan})
+    bad = params.__class__(
+        **{**{k: getattr(params, k) for k in params.__dataclass_fields__}, "Cmq": jnp.nan}
+    )
     with pytest.raises(ValueError, match="Cmq"):
         jf.simulate(jf.CoupledYawRoll(), bad, table1_case.initial, duration=1.0)
 

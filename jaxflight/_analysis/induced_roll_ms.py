@@ -106,6 +106,7 @@ def induced_roll_rate(
     def oscillation(pbar0, phases):
         w = _active(params, pbar0, matched)
         om = _omegas(params, pbar0)
+        om = jnp.where(w > 0, 1.0, om)  # the active term may sit exactly at Ω = 0
         return -sig * jnp.sum((1 - w) * amps[0] * jnp.cos(phases + amps[1]) / om, axis=0)
 
     pbar_init = params.pbar_of(jnp.asarray(roll_rate0, dtype=float))
