@@ -7,20 +7,16 @@ import sys
 import time
 
 #: Subcommands implemented in other modules: name -> module exposing add_parser/run.
-_SUBCOMMANDS: dict[str, str] = {}
+_SUBCOMMANDS: dict[str, str] = {
+    "stability": "jaxflight._analysis.stability_cli",
+}
 
 
 def _configure_jax():
-    """float64 for accuracy, and a persistent compilation cache for fast repeat runs."""
-    import os
-
+    """float64 for accuracy (never done at import of the package)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    cache = os.environ.get("JAXFLIGHT_CACHE_DIR", os.path.expanduser("~/.cache/jaxflight/jax"))
-    if cache:
-        jax.config.update("jax_compilation_cache_dir", cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def _add_simulate(sub):

@@ -106,7 +106,10 @@ def induced_roll_rate(
     def oscillation(pbar0, phases):
         w = _active(params, pbar0, matched)
         om = _omegas(params, pbar0)
-        om = jnp.where(w > 0, 1.0, om)  # the active term may sit exactly at Ω = 0
+        # The active term may sit exactly at Ω = 0; exactly at a singular spin the
+        # nonresonant solution (matched=False) drops the singular term instead of dividing
+        # by zero (a NaN would only burn the slow-flow solver's step budget).
+        om = jnp.where((w > 0) | (om == 0), jnp.inf, om)
         return -sig * jnp.sum((1 - w) * amps[0] * jnp.cos(phases + amps[1]) / om, axis=0)
 
     pbar_init = params.pbar_of(jnp.asarray(roll_rate0, dtype=float))
