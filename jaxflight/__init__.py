@@ -7,17 +7,70 @@ with `jax.config.update("jax_enable_x64", True)` (the CLI and the tests do).
 
 from ._aerodynamics import (
     COEFFICIENT_NAMES as COEFFICIENT_NAMES,
+    RATE_DERIVATIVES as RATE_DERIVATIVES,
     AbstractCoefficient as AbstractCoefficient,
     Aerodynamics as Aerodynamics,
     MachTable as MachTable,
     convert_rate_derivatives as convert_rate_derivatives,
+)
+from ._analysis.critical import (
+    CriticalRollRates as CriticalRollRates,
+    cl0_for_roll_rate as cl0_for_roll_rate,
+    cl0_star_for_roll_rate as cl0_star_for_roll_rate,
+    critical_roll_rates as critical_roll_rates,
+    design_roll_rate as design_roll_rate,
+    frequency_ratio as frequency_ratio,
+    magnus_critical_pbar as magnus_critical_pbar,
+    magnus_critical_roll_rate as magnus_critical_roll_rate,
+    ratio_pbar as ratio_pbar,
+    resonance_roll_rate as resonance_roll_rate,
+    singular_pbar as singular_pbar,
+    singular_roll_rates as singular_roll_rates,
+    steady_pbar as steady_pbar,
+    steady_roll_rate as steady_roll_rate,
+)
+from ._analysis.linear_theory import (
+    LinearTheory as LinearTheory,
+    TricyclicMotion as TricyclicMotion,
+    exact_exponents as exact_exponents,
+    exact_restoring as exact_restoring,
+    linear_theory as linear_theory,
+    murphy_coefficients as murphy_coefficients,
+    repose_drift as repose_drift,
+    tricyclic_solution as tricyclic_solution,
+    trim_response as trim_response,
+    vacuum_drift as vacuum_drift,
+    yaw_of_repose as yaw_of_repose,
+    yaw_of_repose_approx as yaw_of_repose_approx,
 )
 from ._atmosphere import (
     ISA1976 as ISA1976,
     AbstractAtmosphere as AbstractAtmosphere,
     ExponentialAtmosphere as ExponentialAtmosphere,
 )
-from ._case import Case as Case, load_case as load_case, parse_case as parse_case, table1 as table1
+from ._case import (
+    Case as Case,
+    CaseError as CaseError,
+    RunSettings as RunSettings,
+    load_case as load_case,
+    parse_case as parse_case,
+    table1 as table1,
+)
+from ._fit import (
+    CHANNELS as CHANNELS,
+    FREE_NAMES as FREE_NAMES,
+    FitResult as FitResult,
+    FlightData as FlightData,
+    ObservationError as ObservationError,
+    RangeData as RangeData,
+    fit as fit,
+    from_arrays as from_arrays,
+    random_initial_states as random_initial_states,
+    read_observations as read_observations,
+    station_times as station_times,
+    synthesize as synthesize,
+    write_observations as write_observations,
+)
 from ._flight import FlightCondition as FlightCondition
 from ._initial import (
     AbstractInitialState as AbstractInitialState,

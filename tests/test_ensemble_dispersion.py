@@ -2,6 +2,7 @@
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,7 +19,10 @@ from jaxflight._ensemble.dispersion import (
     Uniform,
     parse_distribution,
 )
-from jaxflight._ensemble.sampling import apply_samples, check_seed, draw
+from jaxflight._ensemble.sampling import apply_samples, check_seed, draw as _draw
+
+# One compilation per shape instead of op-by-op dispatch.
+draw = eqx.filter_jit(_draw)
 
 TABLE = {
     "k1": {"dist": "uniform", "low": 0.02, "high": 0.4},
@@ -39,23 +43,32 @@ def test_parse_table_all_distributions():
     assert isinstance(d.distributions["mass"], LogNormal)
     assert d.distributions["roll_angle"] == Fixed(0.3)
     assert Dispersion.from_table(d.to_table()) == d
-    assert parse_distribution("k1", {"dist": "truncated_normal", "mean": 0, "std": 1, "high": 2}) == (
-        TruncatedNormal(0.0, 1.0, -math.inf, 2.0)
-    )
+    assert parse_distribution(
+        "k1", {"dist": "truncated_normal", "mean": 0, "std": 1, "high": 2}
+    ) == (TruncatedNormal(0.0, 1.0, -math.inf, 2.0))
 
 
 @pytest.mark.parametrize(
     "table, match",
     [
-        ({"kk1": {"dist": "uniform", "low": 0, "high": 1}}, r"unknown key `kk1`.*Did you mean `k1`"),
+        (
+            {"kk1": {"dist": "uniform", "low": 0, "high": 1}},
+            r"unknown key `kk1`.*Did you mean `k1`",
+        ),
         ({"xi": {"dist": "uniform", "low": 0, "high": 1}}, r"Complex initial states"),
-        ({"k1": {"dist": "uniformm", "low": 0, "high": 1}}, r"`k1`.*unknown distribution 'uniformm'.*'uniform'"),
+        (
+            {"k1": {"dist": "uniformm", "low": 0, "high": 1}},
+            r"`k1`.*unknown distribution 'uniformm'.*'uniform'",
+        ),
         ({"k1": {"low": 0, "high": 1}}, r"`k1`: missing `dist`"),
         ({"k1": {"dist": "uniform", "low": 0.3}}, r"`k1`: uniform needs low, high; missing high"),
         ({"k1": {"dist": "uniform", "low": 0.3, "high": 0.1}}, r"`k1`.*low < high.*low=0.3"),
         ({"Cl0": {"dist": "normal", "mean": 0.2, "std": -1}}, r"`Cl0`.*std > 0"),
         ({"Cl0": {"dist": "normal", "mean": 0.2, "sd": 1}}, r"`Cl0`: unknown parameter `sd`"),
-        ({"Cl0": {"dist": "normal", "mean": "a", "std": 1}}, r"`Cl0`: parameter `mean` must be a number"),
+        (
+            {"Cl0": {"dist": "normal", "mean": "a", "std": 1}},
+            r"`Cl0`: parameter `mean` must be a number",
+        ),
         ({"Cl0": {"dist": "lognormal", "mu": 0.0, "sigma": 0.0}}, r"`Cl0`.*sigma > 0"),
         ({"mass": {"dist": "normal", "mean": 272.0, "std": 1}}, r"`mass`: must be > 0.*lognormal"),
         ({"k1": {"dist": "uniform", "low": -0.1, "high": 0.1}}, r"`k1`: modal amplitudes are >= 0"),
@@ -80,7 +93,10 @@ def test_case_compatibility(table1_case):
     with pytest.raises(DispersionError, match=r"`k1`.*direct"):
         Dispersion({"k1": Uniform(0.0, 0.1)}).check_case(direct)
     tabled = jf.parse_case(
-        {**table1_case.data, "aero": {**table1_case.data["aero"], "Cl0": {"mach": [0.5, 1.0], "values": [0.2, 0.3]}}}
+        {
+            **table1_case.data,
+            "aero": {**table1_case.data["aero"], "Cl0": {"mach": [0.5, 1.0], "values": [0.2, 0.3]}},
+        }
     )
     with pytest.raises(DispersionError, match=r"`Cl0`.*tabulates"):
         Dispersion({"Cl0": Normal(0.2, 0.01)}).check_case(tabled)
@@ -88,7 +104,9 @@ def test_case_compatibility(table1_case):
 
 
 def test_case_file_dispersion_table(table1_case):
-    text = jf._case.table1_text() + '\n[dispersion]\nk1 = {dist = "uniform", low = 0.02, high = 0.4}\n'
+    text = (
+        jf._case.table1_text() + '\n[dispersion]\nk1 = {dist = "uniform", low = 0.02, high = 0.4}\n'
+    )
     case = jf.parse_case(text)
     assert Dispersion.from_table(case.dispersion).distributions == {"k1": Uniform(0.02, 0.4)}
 
@@ -142,7 +160,9 @@ def test_apply_samples_matches_parse_case(table1_case):
         ref = case.config.nondimensional()
         got = jax.tree.map(lambda a: a[i], params)
         for name in ref.__dataclass_fields__:
-            np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-14, err_msg=name)
+            np.testing.assert_allclose(
+                getattr(got, name), getattr(ref, name), rtol=1e-14, err_msg=name
+            )
         r = case.initial.resolve(ref)
         for a, b in zip((xi0[i], dxi0[i], phi0[i], pbar0[i]), r):
             np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-16)

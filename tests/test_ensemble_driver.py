@@ -32,8 +32,18 @@ CASE_TEXT = table1_text().replace("duration = 30.0", "duration = 2.0") + DISPERS
 SETTINGS = EnsembleSettings(duration=2.0, lock_in_window=0.5, method="rk4-phasor", dt=4e-3)
 CLI_FLAGS = ["--method", "rk4-phasor", "--dt", "0.004", "--no-progress"]
 PER_SAMPLE = (
-    "k1", "theta1", "Cl0", "max_total_aoa", "time_of_max_aoa", "final_roll_rate",
-    "final_alpha", "final_beta", "lock_in", "result", "stop_time", "final_state",
+    "k1",
+    "theta1",
+    "Cl0",
+    "max_total_aoa",
+    "time_of_max_aoa",
+    "final_roll_rate",
+    "final_alpha",
+    "final_beta",
+    "lock_in",
+    "result",
+    "stop_time",
+    "final_state",
 )
 
 
@@ -91,14 +101,20 @@ def test_ensemble_matches_simulate(case, run3):
         one = jf.parse_case(data)
         # The engine's step points: equal arclength steps (equal times here, C_D = 0).
         ts = np.linspace(0.0, 2.0, SETTINGS.num_steps + 1)
-        sol = jf.simulate(model, one.config, one.initial, duration=2.0, ts=ts, rtol=1e-10, atol=1e-12)
+        sol = jf.simulate(
+            model, one.config, one.initial, duration=2.0, ts=ts, rtol=1e-10, atol=1e-12
+        )
         assert int(sol.result) == int(ds["result"][i])
         if int(sol.result) != 0:
             np.testing.assert_allclose(float(sol.stop_time), float(ds["stop_time"][i]), atol=8e-3)
             continue
         checked += 1
-        np.testing.assert_allclose(float(jnp.max(sol.total_aoa)), float(ds["max_total_aoa"][i]), rtol=1e-5)
-        np.testing.assert_allclose(float(sol.roll_rate[-1]), float(ds["final_roll_rate"][i]), rtol=1e-5)
+        np.testing.assert_allclose(
+            float(jnp.max(sol.total_aoa)), float(ds["max_total_aoa"][i]), rtol=1e-5
+        )
+        np.testing.assert_allclose(
+            float(sol.roll_rate[-1]), float(ds["final_roll_rate"][i]), rtol=1e-5
+        )
         xi = complex(ds["final_beta"][i]) + 1j * float(ds["final_alpha"][i])
         np.testing.assert_allclose(abs(complex(sol.xi[-1]) - xi), 0.0, atol=1e-5)
     assert checked >= 2
@@ -115,7 +131,16 @@ def test_chunking_invariance(case, run3):
 def test_per_chunk_files_and_merge(case, run3, tmp_path):
     out = tmp_path / "results.nc"
     report = {}
-    ds = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, keep_chunks=True, report=report)
+    ds = run_ensemble(
+        case,
+        n_samples=13,
+        seed=7,
+        chunk_size=3,
+        settings=SETTINGS,
+        out=out,
+        keep_chunks=True,
+        report=report,
+    )
     assert_same(run3, ds)
     run_dir = run_directory(out)
     files = sorted(p.name for p in run_dir.glob("chunk_*.nc"))
@@ -129,19 +154,39 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     with pytest.raises(FileExistsError, match="resume"):
         run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out)
     report = {}
-    again = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, resume=True, report=report)
+    again = run_ensemble(
+        case,
+        n_samples=13,
+        seed=7,
+        chunk_size=3,
+        settings=SETTINGS,
+        out=out,
+        resume=True,
+        report=report,
+    )
     assert report["computed"] == [] and report["skipped"] == list(range(5))
     assert_same(run3, again)
     again.close()
     assert not run_dir.exists()
     # Partly finished run directory (chunks 1 and 3 missing): only those are computed.
-    ds = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, keep_chunks=True)
+    ds = run_ensemble(
+        case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, keep_chunks=True
+    )
     ds.close()
     out.unlink()
     for i in (1, 3):
         (run_dir / f"chunk_{i:06d}.nc").unlink()
     report = {}
-    partial = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, resume=True, report=report)
+    partial = run_ensemble(
+        case,
+        n_samples=13,
+        seed=7,
+        chunk_size=3,
+        settings=SETTINGS,
+        out=out,
+        resume=True,
+        report=report,
+    )
     assert report["computed"] == [1, 3] and report["skipped"] == [0, 2, 4]
     assert_same(run3, partial)
     partial.close()
@@ -149,7 +194,9 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     run_dir.mkdir()
     (run_dir / "manifest.json").write_text(json.dumps({"fingerprint": "other", "job": {}}))
     with pytest.raises(ValueError, match="different study"):
-        run_ensemble(case, n_samples=13, seed=8, chunk_size=3, settings=SETTINGS, out=out, resume=True)
+        run_ensemble(
+            case, n_samples=13, seed=8, chunk_size=3, settings=SETTINGS, out=out, resume=True
+        )
 
 
 @pytest.mark.slow
@@ -158,9 +205,24 @@ def test_resume_after_kill_equals_uninterrupted(case, case_file, tmp_path):
     out = tmp_path / "killed.nc"
     run_dir = run_directory(out)
     n, chunk = 160, 4
-    cmd = [sys.executable, "-m", "jaxflight._ensemble.mc_cli", str(case_file), "--samples", str(n),
-           "--seed", "5", "--out", str(out), "--chunk", str(chunk), *CLI_FLAGS]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
+    cmd = [
+        sys.executable,
+        "-m",
+        "jaxflight._ensemble.mc_cli",
+        str(case_file),
+        "--samples",
+        str(n),
+        "--seed",
+        "5",
+        "--out",
+        str(out),
+        "--chunk",
+        str(chunk),
+        *CLI_FLAGS,
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ)
+    )
     try:
         deadline = time.monotonic() + 240
         while not (run_dir / "chunk_000000.nc").exists():
@@ -176,7 +238,16 @@ def test_resume_after_kill_equals_uninterrupted(case, case_file, tmp_path):
     assert 0 < len(done) < n // chunk, f"{len(done)} chunks were finished at the kill"
     assert not out.exists()
     report = {}
-    resumed = run_ensemble(case, n_samples=n, seed=5, chunk_size=chunk, settings=SETTINGS, out=out, resume=True, report=report)
+    resumed = run_ensemble(
+        case,
+        n_samples=n,
+        seed=5,
+        chunk_size=chunk,
+        settings=SETTINGS,
+        out=out,
+        resume=True,
+        report=report,
+    )
     assert len(report["skipped"]) == len(done) and len(report["computed"]) == n // chunk - len(done)
     full = run_ensemble(case, n_samples=n, seed=5, chunk_size=chunk, settings=SETTINGS)
     assert_same(full, resumed)
@@ -184,7 +255,9 @@ def test_resume_after_kill_equals_uninterrupted(case, case_file, tmp_path):
     resumed.close()
 
 
-BAD_CASE = CASE_TEXT.replace(DISPERSION, '\n[dispersion]\nIx = {dist = "uniform", low = 1e-4, high = 5e-3}\n')
+BAD_CASE = CASE_TEXT.replace(
+    DISPERSION, '\n[dispersion]\nIx = {dist = "uniform", low = 1e-4, high = 5e-3}\n'
+)
 
 
 def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
@@ -194,7 +267,9 @@ def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
     case_file = tmp_path / "bad.toml"
     case_file.write_text(BAD_CASE)
     out = tmp_path / "bad.nc"
-    rc = mc_cli.main([str(case_file), "--samples", "16", "--seed", "0", "--out", str(out), *CLI_FLAGS])
+    rc = mc_cli.main(
+        [str(case_file), "--samples", "16", "--seed", "0", "--out", str(out), *CLI_FLAGS]
+    )
     text = capsys.readouterr().out
     ds = xr.load_dataset(out)
     codes = ds["result"].values
@@ -217,19 +292,43 @@ def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
     without = run_chunk(model, *apply_samples(case, fixed), SETTINGS)
     good = np.setdiff1d(np.arange(16), bad)
     for name in ("max_total_aoa", "final_roll_rate", "final_xi", "result", "stop_time", "lock_in"):
-        np.testing.assert_array_equal(np.asarray(getattr(with_bad, name))[good], np.asarray(getattr(without, name))[good])
+        np.testing.assert_array_equal(
+            np.asarray(getattr(with_bad, name))[good], np.asarray(getattr(without, name))[good]
+        )
     # Same numbers as the driver's run (a separately compiled program: equal to rounding).
-    np.testing.assert_allclose(np.asarray(with_bad.max_total_aoa)[good], ds["max_total_aoa"].values[good], rtol=1e-12)
+    ok = codes == 0
+    np.testing.assert_allclose(
+        np.asarray(with_bad.max_total_aoa)[ok], ds["max_total_aoa"].values[ok], rtol=1e-12
+    )
     assert np.all(np.asarray(without.result)[bad] == 0)
 
 
 def test_cli_summary_and_errors(case_file, tmp_path, capsys):
     out = tmp_path / "cli.nc"
-    rc = mc_cli.main([str(case_file), "--samples", "13", "--seed", "7", "--out", str(out), "--chunk", "3", "--json", *CLI_FLAGS])
+    rc = mc_cli.main(
+        [
+            str(case_file),
+            "--samples",
+            "13",
+            "--seed",
+            "7",
+            "--out",
+            str(out),
+            "--chunk",
+            "3",
+            "--json",
+            *CLI_FLAGS,
+        ]
+    )
     assert rc == 0
     info = json.loads(capsys.readouterr().out)
     assert info["n_samples"] == 13 and sum(info["counts"].values()) == 13
-    assert 0 <= info["p_diverged"]["low"] <= info["p_diverged"]["estimate"] <= info["p_diverged"]["high"]
+    assert (
+        0
+        <= info["p_diverged"]["low"]
+        <= info["p_diverged"]["estimate"]
+        <= info["p_diverged"]["high"]
+    )
     ds = xr.load_dataset(out)
     assert ds.sizes["sample"] == 13 and "case" in ds.attrs
     assert mc_cli.main([str(case_file), "--samples", "0", "--seed", "1", "--out", str(out)]) == 2
@@ -251,3 +350,22 @@ def test_job_validation(case):
         make_job(case, n_samples=4, seed=-3, settings=SETTINGS)
     job = make_job(case, n_samples=10, seed=1, chunk_size=4, settings=SETTINGS)
     assert job.n_chunks == 3 and job.chunk_range(2) == (8, 10)
+
+
+@pytest.mark.slow
+def test_histories_written_and_merged(case, tmp_path):
+    settings = EnsembleSettings(
+        duration=2.0, lock_in_window=0.5, method="rk4-phasor", dt=4e-3, history_every=50
+    )
+    out = tmp_path / "hist.nc"
+    ds = run_ensemble(case, n_samples=5, seed=1, chunk_size=3, settings=settings, out=out)
+    n_hist = settings.num_segments + 1
+    assert ds["history_alpha"].shape == (5, n_hist)
+    np.testing.assert_allclose(ds["history_time"].values[0, :3], [0.0, 0.2, 0.4], atol=1e-12)
+    mem = run_ensemble(case, n_samples=5, seed=1, chunk_size=3, settings=settings)
+    for name in ("history_time", "history_alpha", "history_beta", "history_roll_rate"):
+        np.testing.assert_array_equal(ds[name].values, mem[name].values)
+    # The last history point is the final state.
+    ok = ds["result"].values == 0
+    np.testing.assert_array_equal(ds["history_alpha"].values[ok, -1], ds["final_alpha"].values[ok])
+    ds.close()

@@ -27,8 +27,18 @@ Cl0 = {dist = "normal", mean = 0.2, std = 0.02}
 CASE_TEXT = table1_text().replace("duration = 30.0", "duration = 2.0") + DISPERSION
 SETTINGS = EnsembleSettings(duration=2.0, lock_in_window=0.5, method="rk4-phasor", dt=4e-3)
 PER_SAMPLE = (
-    "k1", "theta1", "Cl0", "max_total_aoa", "time_of_max_aoa", "final_roll_rate",
-    "final_alpha", "final_beta", "lock_in", "result", "stop_time", "final_state",
+    "k1",
+    "theta1",
+    "Cl0",
+    "max_total_aoa",
+    "time_of_max_aoa",
+    "final_roll_rate",
+    "final_alpha",
+    "final_beta",
+    "lock_in",
+    "result",
+    "stop_time",
+    "final_state",
 )
 
 
@@ -62,7 +72,14 @@ class _Flaky:
 
 def test_local_retries_failed_chunk(case, local):
     flaky = _Flaky()
-    ds = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, executor=LocalExecutor(task=flaky))
+    ds = run_ensemble(
+        case,
+        n_samples=13,
+        seed=7,
+        chunk_size=3,
+        settings=SETTINGS,
+        executor=LocalExecutor(task=flaky),
+    )
     assert flaky.calls == 1
     assert_same(local, ds)
 
@@ -75,9 +92,20 @@ def test_chunk_failing_every_try_is_named(case, tmp_path):
 
     out = tmp_path / "r.nc"
     with pytest.raises(ChunkError, match=r"chunk 2 .*boom.*resume"):
-        run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, executor=LocalExecutor(task=broken))
+        run_ensemble(
+            case,
+            n_samples=13,
+            seed=7,
+            chunk_size=3,
+            settings=SETTINGS,
+            out=out,
+            executor=LocalExecutor(task=broken),
+        )
     # The chunks finished before the failure are on disk for --resume.
-    assert sorted(p.name for p in (tmp_path / "r.chunks").glob("chunk_*.nc")) == ["chunk_000000.nc", "chunk_000001.nc"]
+    assert sorted(p.name for p in (tmp_path / "r.chunks").glob("chunk_*.nc")) == [
+        "chunk_000000.nc",
+        "chunk_000001.nc",
+    ]
 
 
 def test_get_executor_names():
@@ -119,7 +147,13 @@ def test_sharded_two_devices_matches_local(local, tmp_path):
     script.write_text(SHARDED_SCRIPT)
     env = dict(os.environ, JAX_NUM_CPU_DEVICES="2")
     a, b = tmp_path / "a.nc", tmp_path / "b.nc"
-    proc = subprocess.run([sys.executable, str(script), str(case_file), str(a), str(b)], env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(case_file), str(a), str(b)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert_same(local, xr.load_dataset(a))
     assert_same(local, xr.load_dataset(b))
@@ -144,10 +178,17 @@ def test_dask_matches_local_and_survives_worker_death(case, local, tmp_path):
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     marker = tmp_path / "killed.txt"
-    with LocalCluster(processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         ex = DaskExecutor(client, task=functools.partial(_kill_worker_once, str(marker)))
         out = tmp_path / "dask.nc"
-        ds = run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, executor=ex, out=out)
+        ds = run_ensemble(
+            case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, executor=ex, out=out
+        )
         assert marker.exists(), "the worker-killing task never ran"
         assert_same(local, ds)
         ds.close()

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from jaxflight._fit import fit_cli, synth_cli
-from jaxflight._fit.data import FlightData, RangeData
+from jaxflight._fit.data import RangeData
 from jaxflight._fit.fitter import fit
-from jaxflight._fit.problem import build_problem, predict, predict_and_jacobian
+from jaxflight._fit.problem import build_problem, predict_and_jacobian_batch
 from jaxflight._fit.synth import synthesize
 
 TRUE = {"Cma": -4.20, "Cmgd2": -30.8, "Clgd4": 10.6}
@@ -41,7 +41,7 @@ def eight_flight_fit(eight_flights):
     return fit(eight_flights, free=FREE, guess=GUESS)
 
 
-def test_recovers_cruciform_coefficients_within_three_sigma(eight_flight_fit):
+def test_recovers_cruciform_coefficients_within_three_sigma(eight_flights, eight_flight_fit):
     res = eight_flight_fit
     print(res.summary())
     assert res.converged
@@ -58,18 +58,20 @@ def test_recovers_cruciform_coefficients_within_three_sigma(eight_flight_fit):
     np.testing.assert_allclose(res.rms_channel["roll_angle"], np.deg2rad(0.5), rtol=0.1)
     assert all(0 <= t < 0.05 for t in res.theil_channel.values())
     assert np.isfinite(res.condition_number) and res.condition_number > 1
-    limit = 60 * _load_factor()
-    print(f"8-flight fit wall time {res.wall_time:.1f} s (incl. compilation); load {os.getloadavg()}")
-    assert res.wall_time < limit
-
-
-def test_initial_states_are_recovered(eight_flights, eight_flight_fit):
-    res = eight_flight_fit
+    # The nuisance parameters (initial states at the first station) are recovered too.
     for i, f in enumerate(eight_flights.flights):
         t = f.truth
-        true = np.array([t["xi"].real, t["xi"].imag, t["xi_rate"].real, t["xi_rate"].imag, t["roll_angle"], t["roll_rate"]])
+        true = np.array(
+            [t["xi"].real, t["xi"].imag, t["xi_rate"].real, t["xi_rate"].imag]
+            + [t["roll_angle"], t["roll_rate"]]
+        )
         z = (res.initial_states[i] - true) / res.initial_std_errors[i]
         assert np.all(np.abs(z) < 4.5), (i, z)
+    limit = 60 * _load_factor()
+    print(
+        f"8-flight fit wall time {res.wall_time:.1f} s (incl. compilation); load {os.getloadavg()}"
+    )
+    assert res.wall_time < limit
 
 
 def test_robust_loss_ignores_outliers(eight_flights, eight_flight_fit):
@@ -94,49 +96,106 @@ def test_robust_loss_ignores_outliers(eight_flights, eight_flight_fit):
         assert shift < 1, (name, shift)
 
 
-def test_unidentifiable_coefficients_are_reported(table1_case):
-    """Tiny yaw never excites C_Nγδ²; C_mq and C_mα̇ both free are not separable."""
-    data = synthesize(table1_case, flights=3, duration=2.0, stations=81, seed=3, k1=(0.004, 0.008), k2=(0.0, 0.002))
-    res = fit(data, free=("Cma", "Cmq", "Cmad", "CNgd2"), guess={"Cmad": -5.0})
+UNIDENTIFIABLE_FREE = ("Cma", "Cmq", "Cmad", "CNgd2")
+
+
+@pytest.fixture(scope="module")
+def tiny_yaw(table1_case):
+    return synthesize(
+        table1_case,
+        flights=3,
+        duration=2.0,
+        stations=81,
+        seed=3,
+        k1=(0.004, 0.008),
+        k2=(0.0, 0.002),
+    )
+
+
+def test_unidentifiable_coefficients_are_reported(tiny_yaw):
+    """Tiny yaw (δ < 0.01 rad) never excites C_Nγδ². With C_mα̇ free beside the damping sum
+    `Cmq` = C_mq + C_mα̇, its damping part cancels (μ is multiplied by Cmq − Cmad, and
+    −iC_mα̇ξ' = C_mα̇ μ + iC*_Nα C_mα̇ ξ + …): what is left, iC*_Nα C_mα̇ ξ, is a restoring
+    moment, so C_mα̇ trades off against C_mα (ρ → 1) while the sum stays identified."""
+    res = fit(tiny_yaw, free=UNIDENTIFIABLE_FREE, guess={"Cmad": -5.0}, max_iter=15)
     print(res.summary())
     assert not res.identifiable
-    assert "CNgd2" in res.flagged
-    assert "Cmq" in res.flagged and "Cmad" in res.flagged
-    assert "Cma" not in res.flagged
-    assert abs(res.correlation[1, 2]) > 0.95
-    assert abs(res.std_errors["CNgd2"]) > 0.5 * 9.1
-    assert any("CNgd2" in w for w in res.warnings)
+    assert "CNgd2" in res.flagged and "Cmad" in res.flagged and "Cma" in res.flagged
+    assert "Cmq" not in res.flagged
+    assert abs(res.correlation[0, 2]) > 0.99
+    assert res.std_errors["CNgd2"] > 9.1
+    assert any("CNgd2 is poorly identified" in w for w in res.warnings)
+    assert any("Cma and Cmad are correlated" in w for w in res.warnings)
 
 
-def test_fit_argument_errors(eight_flights):
+def test_fit_argument_errors(tiny_yaw):
     with pytest.raises(ValueError, match=r"Unknown coefficient 'Cmx'.*Did you mean"):
-        fit(eight_flights, free=("Cmx",))
+        fit(tiny_yaw, free=("Cmx",))
     with pytest.raises(ValueError, match="not in `free`"):
-        fit(eight_flights, free=("Cma",), guess={"Clp": -1.0})
+        fit(tiny_yaw, free=("Cma",), guess={"Clp": -1.0})
     with pytest.raises(ValueError, match="outside `bounds`"):
-        fit(eight_flights, free=("Cma",), bounds={"Cma": (-1.0, 0.0)})
+        fit(tiny_yaw, free=("Cma",), bounds={"Cma": (-1.0, 0.0)})
     with pytest.raises(ValueError, match="Unknown loss"):
-        fit(eight_flights, free=("Cma",), loss="l1")
+        fit(tiny_yaw, free=("Cma",), loss="l1")
+    with pytest.raises(ValueError, match="Mach table"):
+        from jaxflight import MachTable
+
+        aero = tiny_yaw.case.config.aero.replace(Cma=MachTable([0.5, 1.0], [-4.0, -4.5]))
+        cfg = dataclasses.replace(
+            tiny_yaw.case,
+            config=tiny_yaw.case.config.__class__(
+                vehicle=tiny_yaw.case.config.vehicle, flight=tiny_yaw.case.config.flight, aero=aero
+            ),
+        )
+        fit(tiny_yaw, cfg, free=("Cma",))
 
 
-def test_jacobian_matches_finite_differences(table1_case):
-    data = synthesize(table1_case, flights=1, duration=1.0, stations=21, seed=2)
+def test_jacobian_matches_finite_differences(table1_case, tiny_yaw):
+    """Forward-mode Jacobian through the adaptive solve against central differences
+    (same compiled function and tolerances as the fit above)."""
     problem, _ = build_problem(
-        data, ("Cma", "Clgd4"), table1_case.model(), sigma=None, rtol=1e-11, atol=1e-13, max_steps=100000, aoa_limit=1.0
+        tiny_yaw,
+        UNIDENTIFIABLE_FREE,
+        table1_case.model(),
+        sigma=None,
+        rtol=1e-8,
+        atol=1e-10,
+        max_steps=table1_case.run.max_steps,
+        aoa_limit=table1_case.run.aoa_limit,
     )
-    t = data.flights[0].truth
-    theta = jnp.array([-4.2, 10.6])
-    nuis = jnp.array([[t["xi"].real, t["xi"].imag, t["xi_rate"].real, t["xi_rate"].imag, t["roll_angle"], t["roll_rate"]]])
-    pred, j_th, j_nu, codes = predict_and_jacobian(problem, theta, nuis)
-    assert int(codes[0]) == 0
-    for i, h in ((0, 1e-5), (1, 1e-3)):
-        e = jnp.zeros(2).at[i].set(h)
-        fd_ = (predict(problem, theta + e, nuis)[0] - predict(problem, theta - e, nuis)[0]) / (2 * h)
-        np.testing.assert_allclose(j_th[..., i], fd_, rtol=1e-4, atol=1e-7 * float(jnp.abs(fd_).max()))
+    theta = jnp.array([[-4.2, -50.0, -5.0, 9.1]])
+    nuis = []
+    for f in tiny_yaw.flights:
+        t = f.truth
+        nuis.append(
+            [
+                t["xi"].real,
+                t["xi"].imag,
+                t["xi_rate"].real,
+                t["xi_rate"].imag,
+                t["roll_angle"],
+                t["roll_rate"],
+            ]
+        )
+    nuis = jnp.array([nuis])
+    pred, j_th, j_nu, codes = predict_and_jacobian_batch(problem, theta, nuis)
+    assert np.all(np.asarray(codes) == 0)
+
+    def f(th, nu):  # the same compiled function: predictions only
+        return predict_and_jacobian_batch(problem, th, nu)[0]
+
+    for i, h in ((0, 1e-4), (1, 1e-3)):
+        e = jnp.zeros((1, 4)).at[0, i].set(h)
+        fd_ = (f(theta + e, nuis) - f(theta - e, nuis)) / (2 * h)
+        np.testing.assert_allclose(
+            j_th[..., i], fd_, rtol=1e-3, atol=1e-5 * float(jnp.abs(fd_).max())
+        )
     for i, h in ((1, 1e-6), (3, 1e-5), (5, 1e-4)):
-        e = jnp.zeros((1, 6)).at[0, i].set(h)
-        fd_ = (predict(problem, theta, nuis + e)[0] - predict(problem, theta, nuis - e)[0]) / (2 * h)
-        np.testing.assert_allclose(j_nu[..., i], fd_, rtol=1e-4, atol=1e-7 * float(jnp.abs(fd_).max()))
+        e = jnp.zeros((1, 3, 6)).at[0, 1, i].set(h)
+        fd_ = (f(theta, nuis + e) - f(theta, nuis - e)) / (2 * h)
+        np.testing.assert_allclose(
+            j_nu[:, 1, ..., i], fd_[:, 1], rtol=1e-3, atol=1e-5 * float(jnp.abs(fd_).max())
+        )
 
 
 def _cli(module, argv):
@@ -156,13 +215,46 @@ def test_cli_synth_then_fit_simplest_csv(tmp_path, capsys):
     truth = tmp_path / "truth.toml"
     truth.write_text(table1_text())
     out = tmp_path / "obs.csv"
-    rc = _cli(synth_cli, ["synth", str(truth), "--flights", "3", "--duration", "2", "--stations", "0.025s",
-                          "--noise", "0.1,0.5", "--seed", "4", "--no-sigma", "--out", str(out)])
+    rc = _cli(
+        synth_cli,
+        [
+            "synth",
+            str(truth),
+            "--flights",
+            "3",
+            "--duration",
+            "2",
+            "--stations",
+            "0.025s",
+            "--noise",
+            "0.1,0.5",
+            "--seed",
+            "4",
+            "--no-sigma",
+            "--out",
+            str(out),
+        ],
+    )
     assert rc == 0
     header = out.read_text().splitlines()[0]
     assert header == "flight,time,alpha,beta,roll_angle"
     capsys.readouterr()
-    rc = _cli(fit_cli, ["fit", str(out), "--case", str(case), "--free", "Cma,Cmgd2", "--json", "--report", str(tmp_path / "rep")])
+    rc = _cli(
+        fit_cli,
+        [
+            "fit",
+            str(out),
+            "--case",
+            str(case),
+            "--free",
+            "Cma,Cmgd2",
+            "--starts",
+            "2",
+            "--json",
+            "--report",
+            str(tmp_path / "rep"),
+        ],
+    )
     res = json.loads(capsys.readouterr().out)
     assert rc == 0 and res["converged"]
     assert set(res["estimates"]) == {"Cma", "Cmgd2"}

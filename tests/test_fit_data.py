@@ -37,14 +37,23 @@ def test_simplest_csv(tmp_path, table1_case):
 @pytest.mark.parametrize(
     "text, match",
     [
-        (CSV_OK.replace("alpha,beta", "alpah,beta"), r"unknown column 'alpah'.*Did you mean 'alpha'"),
+        (
+            CSV_OK.replace("alpha,beta", "alpah,beta"),
+            r"unknown column 'alpah'.*Did you mean 'alpha'",
+        ),
         (CSV_OK.replace("flight,time", "flight,tim"), r"unknown column 'tim'.*Did you mean 'time'"),
         (CSV_OK.replace(",time,", ",stamp,"), r"unknown column 'stamp'"),
         ("flight,alpha\nA,0.1\nA,0.2\n", r"exactly one of the columns 'time'"),
         ("flight,time\nA,0.0\nA,0.1\n", r"no observation column"),
         (CSV_OK.replace("A,0.04,", "A,0.01,"), r"flight 'A'.*strictly increasing.*rows 5"),
-        (CSV_OK.replace("B,0.02,0.001", "B,0.02,nan"), r"flight 'B'.*'alpha' is NaN or empty at rows 7"),
-        (CSV_OK.replace("B,0.02,0.001,0.029", "B,0.02,0.001,"), r"'beta' is NaN or empty at rows 7"),
+        (
+            CSV_OK.replace("B,0.02,0.001", "B,0.02,nan"),
+            r"flight 'B'.*'alpha' is NaN or empty at rows 7",
+        ),
+        (
+            CSV_OK.replace("B,0.02,0.001,0.029", "B,0.02,0.001,"),
+            r"'beta' is NaN or empty at rows 7",
+        ),
         (CSV_OK.replace("A,0.02,0.011", "A,0.02,x11"), r"row 4, column 'alpha': not a number"),
         (CSV_OK.replace("A,0.02,0.011,0.019,0.1", "A,0.02,0.011"), r"row 4 has 3 fields"),
         ("flight,time,alpha,sigma_beta\nA,0,0,1\nA,1,0,1\n", r"'sigma_beta' without the channel"),
@@ -99,7 +108,8 @@ def test_per_flight_case_column(tmp_path, table1_case):
 
 
 def _small_synthetic(case, **kw):
-    return synthesize(case, flights=2, duration=0.5, stations=11, **kw)
+    # 81 stations over 2 s: the same compiled simulation as the fit tests' small data sets.
+    return synthesize(case, flights=2, duration=2.0, stations=81, **kw)
 
 
 def test_csv_and_netcdf_round_trip(tmp_path, table1_case):
@@ -132,18 +142,65 @@ def test_station_times():
 def test_synthetic_data_is_the_model_plus_the_stated_noise(table1_case):
     clean = _small_synthetic(table1_case, noise={"alpha": 0, "beta": 0, "roll_angle": 0})
     sol = jf.simulate(
-        jf.CoupledYawRoll(), table1_case.config,
-        jf.DirectInitialState(**{k: clean.flights[0].truth[k] for k in ("xi", "xi_rate", "roll_angle", "roll_rate")}),
-        duration=0.5, ts=clean.flights[0].time, rtol=1e-10, atol=1e-12,
+        jf.CoupledYawRoll(),
+        table1_case.config,
+        jf.DirectInitialState(
+            **{k: clean.flights[0].truth[k] for k in ("xi", "xi_rate", "roll_angle", "roll_rate")}
+        ),
+        duration=2.0,
+        ts=clean.flights[0].time,
+        rtol=1e-10,
+        atol=1e-12,
     )
     np.testing.assert_allclose(clean.flights[0].values["alpha"], np.asarray(sol.alpha), atol=1e-9)
-    noisy = synthesize(table1_case, flights=2, duration=0.5, stations=11, outliers=0.2)
+    noisy = _small_synthetic(table1_case, outliers=0.1)
     f = noisy.flights[0]
     rows = f.truth["outlier_rows"]["beta"]
-    assert rows.size == 2
+    assert rows.size == 8
     dev = (f.values["beta"] - f.truth["clean"]["beta"]) / f.sigma["beta"]
     assert np.all(np.abs(dev[rows]) >= 15)
     # Different noise seed, same flights.
-    other = synthesize(table1_case, flights=2, duration=0.5, stations=11, noise_seed=7)
-    np.testing.assert_allclose(other.flights[1].truth["clean"]["alpha"], noisy.flights[1].truth["clean"]["alpha"])
+    other = _small_synthetic(table1_case, noise_seed=7, outliers=0.1)
+    np.testing.assert_allclose(
+        other.flights[1].truth["clean"]["alpha"], noisy.flights[1].truth["clean"]["alpha"]
+    )
     assert not np.allclose(other.flights[1].values["alpha"], noisy.flights[1].values["alpha"])
+
+
+def test_masked_values_and_sigmas_enter_the_fit_problem(tmp_path, table1_case):
+    from jaxflight._fit.problem import build_problem
+
+    p = _write(
+        tmp_path, CSV_OK.replace("B,0.02,0.001", "B,0.02,nan").replace("flight,time", "flight,time")
+    )
+    data = fd.read_csv(p, table1_case, missing="mask")
+    problem, cases = build_problem(
+        data,
+        ("Cma",),
+        table1_case.model(),
+        sigma={"alpha": 0.01, "beta": 0.02},
+        rtol=1e-8,
+        atol=1e-10,
+        max_steps=1000,
+        aoa_limit=1.0,
+    )
+    obs = np.asarray(problem.observed)
+    assert obs.shape == (2, len(fd.CHANNELS), 3)
+    assert not obs[1, 0, 1] and obs[1, 0, [0, 2]].all()  # the NaN alpha of flight B
+    assert not obs[:, fd.CHANNELS.index("roll_rate")].any()  # channel not observed
+    inv = np.asarray(problem.inv_sigma)
+    np.testing.assert_allclose(inv[0, 0], 100.0)
+    np.testing.assert_allclose(inv[0, 1], 50.0)
+    assert not np.asarray(problem.has_sigma)[:, 2].any()  # roll_angle: sigma to be estimated
+    np.testing.assert_allclose(np.asarray(problem.times)[1], [0.0, 0.02, 0.04])
+    with pytest.raises(ValueError, match="unknown channel 'alfa'"):
+        build_problem(
+            data,
+            ("Cma",),
+            table1_case.model(),
+            sigma={"alfa": 0.01},
+            rtol=1e-8,
+            atol=1e-10,
+            max_steps=1000,
+            aoa_limit=1.0,
+        )

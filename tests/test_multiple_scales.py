@@ -6,12 +6,15 @@ O(ε³) solutions (eq. 3.19 away from resonance, eq. 3.25 + slow flow at resonan
 O(ε⁵) error. Slopes are fitted to log(error) vs log(ε).
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxflight as jf
+from jaxflight._analysis.combined import combined_initial_modes, combined_nonresonant
+from jaxflight._analysis.induced_roll_ms import induced_roll_rate
 from jaxflight._analysis.multiple_scales import (
     linear_matrix,
     modal_frequencies,
@@ -168,7 +171,6 @@ def test_jit_vmap_grad(table1_params):
     np.testing.assert_allclose(g, fd, rtol=1e-6)
 
 
-
 @pytest.mark.slow
 def test_resonant_grad(table1_params):
     p = table1_params
@@ -182,3 +184,85 @@ def test_resonant_grad(table1_params):
     g = jax.grad(res_aoa)(0.1)
     fd = (res_aoa(0.1 + h) - res_aoa(0.1 - h)) / (2 * h)
     np.testing.assert_allclose(g, fd, rtol=1e-5)
+
+
+def test_induced_roll_through_resonance(table1_params):
+    """Figs. 12–18: spin-up from rest through resonance to p_ss = 3ω₁ under prescribed
+    nutation. The matched solution (eqs. 4.9–4.21) follows the induced-roll model; its
+    error scales like the induced effect itself (∝ k₁⁴, slope measured), at ≈ 5 % of it,
+    while the nonresonant eq. 4.11 fails at the singular spins."""
+    p = eqx.tree_at(
+        lambda q: q.Cl0,
+        table1_params,
+        -table1_params.Clp * 3 * resonant_spin(table1_params, exact=False),
+    )
+    ts = jnp.linspace(0.0, 5.0, 501)
+    s = p.arclength_of(ts)
+    pss = -p.Cl0 / p.Clp
+    p_lin = p.roll_rate_of(pss * (1 - jnp.exp(p.ka2 * p.Clp * s)))
+    amps = (0.05, 0.1)
+    errs, effects = [], []
+    for k1 in amps:
+        init = jf.ModalInitialState(k1=k1)
+        sol = jf.simulate(jf.InducedRoll(), p, init, duration=5.0, ts=ts, rtol=1e-10, atol=1e-13)
+        pa, _ = induced_roll_rate(p, k1 + 0j, 0j, ts, rtol=1e-10, atol=1e-13)
+        errs.append(float(jnp.max(jnp.abs(pa - sol.roll_rate))))
+        effects.append(float(jnp.max(jnp.abs(sol.roll_rate - p_lin))))
+    np.testing.assert_allclose(_slope(amps, effects), 4.0, atol=0.25)
+    np.testing.assert_allclose(_slope(amps, errs), 4.0, atol=0.5)
+    assert max(e / f for e, f in zip(errs, effects)) < 0.1, (errs, effects)
+    pn, _ = induced_roll_rate(p, 0.1 + 0j, 0j, ts, matched=False)
+    assert float(jnp.max(jnp.abs(pn - sol.roll_rate))) > 10 * errs[-1]
+
+
+def test_combined_reduces_to_nonresonant(table1_params):
+    """With the spin already at its steady state, eqs. 5.10–5.19 are eq. 3.19."""
+    pr = resonant_spin(table1_params)
+    p = eqx.tree_at(lambda q: q.Cl0, table1_params, -table1_params.Clp * 2 * pr)
+    rr = float(p.roll_rate_of(2 * pr))
+    K1, K2 = 0.05 * jnp.exp(0.3j), 0.02 * jnp.exp(1.1j)
+    xa, pa = combined_nonresonant(p, K1, K2, TS, roll_rate0=rr, roll_angle0=0.2)
+    xn = nonresonant_yaw(p, rr, K1, K2, TS, roll_angle=0.2)
+    # Not bit-equal: p₀(0) = p(0) − p₄(0) differs from p_ss by the O(k⁴) roll oscillation.
+    np.testing.assert_allclose(xa, xn, rtol=0, atol=1e-4 * 0.05)
+    # The induced roll oscillation is O(k⁴)·σ₁/Ω: tiny, and zero without C_ℓγδ⁴.
+    assert float(jnp.max(jnp.abs(pa - rr))) < 5e-3  # ≈ 1e-4 of the spin
+    q = eqx.tree_at(lambda x: x.Clgd4, p, 0.0 * p.Clgd4)
+    _, pq = combined_nonresonant(q, K1, K2, TS, roll_rate0=rr, roll_angle0=0.2)
+    np.testing.assert_allclose(pq, rr, rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_combined_nonresonant(table1_params):
+    """Eqs. 5.10–5.23 against the coupled model at p ≈ 2ω₁: with p_ss = p(0) the yaw error
+    is O(ε⁵) and the induced roll oscillation p₄ ∝ ε⁴ is reproduced to a few per cent;
+    with the spin drifting to 2.5ω₁ the slowly varying modal rates and adiabatic amplitudes
+    (eqs. 5.16–5.17) keep the yaw error far below that of a constant-spin solution."""
+    pr = resonant_spin(table1_params)
+    rr = float(table1_params.roll_rate_of(2 * pr))
+    res = {}
+    for pss in (2.0, 2.5):
+        p = eqx.tree_at(lambda q: q.Cl0, table1_params, -table1_params.Clp * pss * pr)
+        for eps in (0.01, 0.04) if pss == 2.0 else (0.04,):
+            init = _initial(p, eps, rr)
+            sol = jf.simulate(
+                jf.CoupledYawRoll(), p, init, duration=DURATION, ts=TS, rtol=1e-12, atol=1e-15
+            )
+            xi0, dxi0, _, _ = init.resolve(p)
+            xr0 = dxi0 * p.speed / p.diameter
+            K1, K2 = combined_initial_modes(p, xi0, xr0, rr, roll_angle0=0.2)
+            xa, pa = combined_nonresonant(p, K1, K2, TS, roll_rate0=rr, roll_angle0=0.2)
+            L1, L2 = nonresonant_initial_modes(p, xi0, xr0, rr, roll_angle=0.2)
+            xn = nonresonant_yaw(p, rr, L1, L2, TS, roll_angle=0.2)
+            res[pss, eps] = (
+                float(jnp.max(jnp.abs(xa - sol.xi))),
+                float(jnp.max(jnp.abs(xn - sol.xi))),
+                float(jnp.max(jnp.abs(pa - sol.roll_rate))),
+                float(jnp.max(jnp.abs(sol.roll_rate - rr))),
+            )
+    (e1, _, pe1, eff1), (e4, _, pe4, eff4) = res[2.0, 0.01], res[2.0, 0.04]
+    assert abs(np.log(e4 / e1) / np.log(4.0) - 5.0) < 0.5, res
+    assert abs(np.log(eff4 / eff1) / np.log(4.0) - 4.0) < 0.2, res
+    assert pe1 < 0.05 * eff1 and pe4 < 0.05 * eff4, res
+    ex, en, _, _ = res[2.5, 0.04]
+    assert ex < 0.005 * 0.04 and ex < 0.05 * en, res

@@ -108,9 +108,9 @@ def test_slow_flow_sign_against_coupled_model(table1_params, gamma0):
     p = eqx.tree_at(lambda q: q.Cl0, table1_params, -table1_params.Clp * pr)  # p_ss = p_r
     rr = float(p.roll_rate_of(pr))
     k0 = 0.1
-    ts = jnp.linspace(0.0, 1.0, 41)
+    ts = jnp.linspace(0.0, 1.0, 241)
     init = jf.ModalInitialState(k1=k0, roll_angle=gamma0 / 4, roll_rate=rr)
-    sol = jf.simulate(jf.CoupledYawRoll(), p, init, duration=1.0, ts=ts, rtol=1e-10, atol=1e-13)
+    sol = jf.simulate(jf.CoupledYawRoll(), p, init, duration=1.0, ts=ts, rtol=1e-12, atol=1e-15)
     dpbar_num = float(sol.roll_rate[-1] * p.diameter / p.speed - pr)
     c = resonance_coefficients(p, exact=True, roll_damping=True)
     s = p.arclength_of(ts)

@@ -34,26 +34,38 @@ def _singular(params, pbar):
     return jnp.stack([(a * w1 + b * w2) / 4 for a, b, _ in _TERMS])
 
 
-def _active(params, pbar, matched):
-    """One-hot weight of the term treated as resonant: the nearest singular spin (matching
-    midway between singular roll rates, as in the paper)."""
+def _active(params, pbar, matched, blend=2.0):
+    """Weights `w_ab ∈ [0, 1]` of the terms carried in the slow flow (1 at their singular spin).
+
+    The paper matches resonant and nonresonant solutions at points midway between singular
+    roll rates. A hard switch makes the approximate roll rate jump there by the oscillation
+    `p̄₂` of the term that changes sides (≈ 15 % of the induced-roll effect for Table 1), so
+    the partition is made smooth: `w = exp(−(Ω_ab/Ω_c)²)` with `Ω_c = blend · ω₁(p̄)` (a
+    term is in the slow flow within about ±blend·ω₁/4 of its singular spin). Away from the
+    singular rates both representations of a term are valid, and `p̄₀ + Σ(1 − w)p̄₂` then
+    solves eq. 4.1 up to O(ε⁸) and terms ∝ `w' p̄₀' p̄₂` and `∂p̄₂/∂p̄₀ · p̄₀'`, which the
+    ordering takes as small (spin-up slow against the phase rates Ω) but which are not for
+    Table 1 spun up to 3ω₁ (`4p̄₀'/Ω² ≈ 0.7`): measured error ≈ 5 % of the induced-roll
+    effect with `blend = 2`, 24 % with the paper-like narrow `blend = 0.5`.
+    """
     if not matched:
         return jnp.zeros(len(_TERMS))
-    dist = jnp.abs(pbar - _singular(params, pbar))
-    return jax.nn.one_hot(jnp.argmin(dist), len(_TERMS))
+    w1, _ = _rates(params, pbar)
+    return jnp.exp(-((_omegas(params, pbar) / (blend * w1)) ** 2))
 
 
-def induced_roll_slow_flow(pbar0, phases, params, amps, args, *, matched=True):
+def induced_roll_slow_flow(pbar0, phases, params, amps, *, matched=True, blend=2.0):
     """`p̄₀'` of the slow spin (eqs. 4.9, 4.13, 4.16, 4.18, 4.21), per caliber².
 
     `p̄₀' = k_a⁻²(C*_ℓ0 + C*_ℓp p̄₀) + C*_D p̄₀ + σ₁ |C_r| sin(Φ_r + arg C_r)` with
-    `σ₁ = k_a⁻² C*_ℓγδ⁴` and r the active (nearest-singular) term; nonresonant (eq. 4.9)
-    when `matched=False`. Near `p̄ = ω₁` this is eq. 4.21:
+    `σ₁ = k_a⁻² C*_ℓγδ⁴`, summed over the terms near their singular spin with the weights
+    of `_active` (one term at a time, in practice); nonresonant (eq. 4.9) when
+    `matched=False`. Near `p̄ = ω₁` this is eq. 4.21:
     `σ₁k₁⁴ sin 4(θ₁ − φ₀ − λT₂)` with `Φ = 4(ψ̂₁ − φ)` and the detuning `λ = p̄₀ − ω₁`.
     """
     absc, argc = amps
     drive = params.ka2 * (params.Cl0 + params.Clp * pbar0) + params.CD * pbar0
-    w = _active(params, pbar0, matched)
+    w = _active(params, pbar0, matched, blend)
     induced = params.ka2 * params.Clgd4 * jnp.sum(w * absc * jnp.sin(phases + argc))
     return drive + induced
 
@@ -68,6 +80,7 @@ def induced_roll_rate(
     roll_rate0: RealScalarLike = 0.0,
     roll_angle0: RealScalarLike = 0.0,
     matched: bool = True,
+    blend: RealScalarLike = 2.0,
     rtol: float = 1e-9,
     atol: float = 1e-12,
 ):
@@ -93,6 +106,8 @@ def induced_roll_rate(
     - `t`: increasing times, s, starting at 0.
     - `roll_rate0`: p(0), rad/s. `roll_angle0`: φ(0), rad.
     - `matched`, `rtol`, `atol`: see above; tolerances of the slow-flow integration.
+    - `blend`: width of the matching partition (see `_active`; the paper switches midway
+      between singular rates, which `blend → 0.5` with a hard switch resembles).
 
     **Returns:** `(p, p0)`: the roll rate p(t) and its slow part p₀(t), rad/s.
     """
@@ -104,12 +119,12 @@ def induced_roll_rate(
     phases0 = -4 * jnp.asarray(roll_angle0, dtype=float) * jnp.ones(len(_TERMS))
 
     def oscillation(pbar0, phases):
-        w = _active(params, pbar0, matched)
+        w = _active(params, pbar0, matched, blend)
         om = _omegas(params, pbar0)
-        # The active term may sit exactly at Ω = 0; exactly at a singular spin the
+        # (1 − w)/Ω → 0 at Ω = 0 for the matched weights; exactly at a singular spin the
         # nonresonant solution (matched=False) drops the singular term instead of dividing
         # by zero (a NaN would only burn the slow-flow solver's step budget).
-        om = jnp.where((w > 0) | (om == 0), jnp.inf, om)
+        om = jnp.where(om == 0, jnp.inf, om)
         return -sig * jnp.sum((1 - w) * amps[0] * jnp.cos(phases + amps[1]) / om, axis=0)
 
     pbar_init = params.pbar_of(jnp.asarray(roll_rate0, dtype=float))
@@ -120,7 +135,7 @@ def induced_roll_rate(
 
     def rhs(_, y, args):
         pbar0, phases = y[0], y[1:]
-        dp = induced_roll_slow_flow(pbar0, phases, params, amps, None, matched=matched)
+        dp = induced_roll_slow_flow(pbar0, phases, params, amps, matched=matched, blend=blend)
         return jnp.concatenate([dp[None], _omegas(params, pbar0)])
 
     sol = diffrax.diffeqsolve(

@@ -60,6 +60,7 @@ def linear_matrix(params: NondimensionalParameters, pbar):
     j01 = 1j + 0 * a
     j10 = kt2 * (-1j * params.Cma + params.Cmpa * pbar + 1j * params.Cmad * a)
     j11 = 1j * big_p + params.CD + kt2 * (params.Cmq + params.Cmad)
+    j00, j01, j10, j11 = jnp.broadcast_arrays(j00, j01, j10, j11)
     return jnp.stack([jnp.stack([j00, j01], -1), jnp.stack([j10, j11], -1)], -2)
 
 
@@ -67,6 +68,7 @@ def cubic_forcing_vector(params: NondimensionalParameters):
     """`f`: the (ξ, μ) forcing per unit `c₃ = conj(ξ)³ e^{4iφ}` in [`jaxflight.yaw_rates`][]."""
     f0 = params.CNgd2 + 0j
     f1 = 1j * params.kt2 * (params.Cmgd2 - params.Cmad * params.CNgd2)
+    f0, f1 = jnp.broadcast_arrays(f0, f1)
     return jnp.stack([f0, f1], -1)
 
 

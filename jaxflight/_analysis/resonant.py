@@ -69,7 +69,8 @@ def resonant_yaw(
     resonant spin (see [`jaxflight.resonant_initial_modes`][] to match an initial state).
     `rtol`, `atol`: tolerances of the slow-flow integration. `order=1` omits ξ₃.
 
-    **Returns:** complex angle of attack ξ(t), rad, non-rolling frame.
+    **Returns:** complex angle of attack ξ(t), rad, non-rolling frame; NaN after the
+    nutation slow flow has blown up (|K₁| > 1 rad, above the separatrix).
     """
     pbar = params.pbar_of(jnp.asarray(roll_rate, dtype=float))
     s = params.arclength_of(jnp.asarray(t, dtype=float))
@@ -112,9 +113,14 @@ def _integrate_nutation(B0, s, lam1, detune, g1, phase0, rtol, atol):
         args=(lam1, detune, jnp.real(g1), jnp.imag(g1), jnp.real(phase0), jnp.imag(phase0)),
         saveat=diffrax.SaveAt(ts=s),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        # The cubic slow flow blows up in finite arclength above the separatrix: stop once
+        # |K₁| passes 1 rad (far outside its validity) and report NaN from there on.
+        event=diffrax.Event(lambda t, y, args, **kw: y[0] ** 2 + y[1] ** 2 > 1.0),
         max_steps=100_000,
+        throw=False,
     )
-    return sol.ys[:, 0] + 1j * sol.ys[:, 1]
+    b = sol.ys[:, 0] + 1j * sol.ys[:, 1]
+    return jnp.where(jnp.isfinite(b), b, jnp.nan)
 
 
 @functools.partial(jax.jit, static_argnames=("exact",))

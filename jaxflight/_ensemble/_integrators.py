@@ -8,6 +8,8 @@ skipped when tracing, so a sparse tableau costs only its non-zero terms.
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 
 class ButcherTableau(eqx.Module):
@@ -186,3 +188,46 @@ DOPRI5 = ButcherTableau(
 
 #: Tableaus by name (`EnsembleSettings.method` uses `"<name>-phasor"`).
 TABLEAUS = {"rk4": RK4, "dopri5": DOPRI5, "dop853": DOP853}
+
+
+def rk_step_fsal(tableau: ButcherTableau, rhs, s, y, k1, h, args, *, unroll: bool = False):
+    """One explicit RK step given `k1 = rhs(s, y)`; returns `(y(s+h), rhs(s+h, y(s+h)))`.
+
+    Carrying the end-point derivative costs nothing extra (it is the next step's first
+    stage) and gives the Hermite dense output used to track the maximum of |ξ| between
+    step points. With `unroll=False` the stages run in a `lax.fori_loop` (the right-hand
+    side is traced twice instead of once per stage: 12-stage methods compile in seconds
+    rather than tens of seconds); `unroll=True` traces every stage, skipping zero entries.
+    """
+    if unroll:
+        ks = [k1]
+        for i in range(1, tableau.stages):
+            yi = _combine(y, h, tableau.a[i], ks)
+            # The barrier materialises each stage: without it XLA-CPU fuses the whole
+            # step into its consumers, recomputing stages (slow to compile and to run).
+            ks.append(jax.lax.optimization_barrier(rhs(s + tableau.c[i] * h, yi, args)))
+        y_new = _combine(y, h, tableau.b, ks)
+    else:
+        n = tableau.stages
+        a = np.zeros((n, n))
+        for i, row in enumerate(tableau.a):
+            a[i, : len(row)] = row
+        b = np.asarray(tableau.b)
+        c = np.asarray(tableau.c)
+        ks0 = jax.tree.map(lambda k: jnp.zeros((n,) + k.shape, k.dtype).at[0].set(k), k1)
+
+        def body(i, ks):
+            ai = jnp.asarray(a, dtype=jnp.real(h).dtype)[i]
+            yi = jax.tree.map(lambda y_, k_: y_ + h * _dot(ai, k_), y, ks)
+            ki = rhs(s + jnp.asarray(c, dtype=jnp.real(h).dtype)[i] * h, yi, args)
+            return jax.tree.map(lambda kk, k_: kk.at[i].set(k_), ks, ki)
+
+        ks = jax.lax.fori_loop(1, n, body, ks0)
+        bb = jnp.asarray(b, dtype=jnp.real(h).dtype)
+        y_new = jax.tree.map(lambda y_, k_: y_ + h * _dot(bb, k_), y, ks)
+    return y_new, rhs(s + h, y_new, args)
+
+
+def _dot(coeffs, stacked):
+    """`Σ_j coeffs[j] stacked[j]` over the leading stage axis."""
+    return jnp.sum(coeffs.reshape((-1,) + (1,) * (stacked.ndim - 1)) * stacked, axis=0)

@@ -44,7 +44,9 @@ def _real(key: str, pname: str, value) -> float:
             f"dispersion `{key}`: parameter `{pname}` must be a number, got {value!r}."
         )
     if not math.isfinite(value) and pname not in ("low", "high"):
-        raise DispersionError(f"dispersion `{key}`: parameter `{pname}` must be finite, got {value!r}.")
+        raise DispersionError(
+            f"dispersion `{key}`: parameter `{pname}` must be finite, got {value!r}."
+        )
     if math.isnan(value):
         raise DispersionError(f"dispersion `{key}`: parameter `{pname}` is NaN.")
     return float(value)
@@ -81,7 +83,9 @@ class Uniform(AbstractDistribution):
 
     def __check_init__(self):
         if not self.low < self.high:
-            raise DispersionError(f"uniform needs low < high, got low={self.low}, high={self.high}.")
+            raise DispersionError(
+                f"uniform needs low < high, got low={self.low}, high={self.high}."
+            )
 
     def sample(self, key, dtype):
         return jax.random.uniform(key, (), dtype, self.low, self.high)
@@ -193,7 +197,7 @@ def parse_distribution(key: str, spec) -> AbstractDistribution:
         return Fixed(_real(key, "value", spec))
     if not isinstance(spec, Mapping):
         raise DispersionError(
-            f"dispersion `{key}`: expected a table like {{dist = \"uniform\", low = 0, high = 1}} "
+            f'dispersion `{key}`: expected a table like {{dist = "uniform", low = 0, high = 1}} '
             f"or a number, got {spec!r}."
         )
     if "dist" not in spec:
@@ -331,7 +335,9 @@ class Dispersion(eqx.Module):
                 hint = f" Did you mean `{close[0]}`?" if close else ""
                 extra = ""
                 if key in ("xi", "xi_rate"):
-                    extra = " Complex initial states cannot be dispersed: use k1, k2, theta1, theta2."
+                    extra = (
+                        " Complex initial states cannot be dispersed: use k1, k2, theta1, theta2."
+                    )
                 raise DispersionError(
                     f"dispersion: unknown key `{key}`.{hint}{extra} Dispersible keys: "
                     f"{', '.join(_ALL_KEYS)}."

@@ -149,7 +149,11 @@ def make_job(
     if n_samples - 1 > 2**32 - 1:
         raise ValueError(f"`n_samples` must be at most 2**32, got {n_samples}.")
     chunk_size = DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1:
+    if (
+        isinstance(chunk_size, bool)
+        or not isinstance(chunk_size, int | np.integer)
+        or chunk_size < 1
+    ):
         raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
     chunk_size = int(min(chunk_size, n_samples))
     if dispersion is None:
@@ -193,15 +197,24 @@ _PREPARED: dict[str, _Prepared] = {}
 _COMPILED: dict[tuple, Any] = {}
 
 
-def prepare(job: EnsembleJob) -> _Prepared:
-    """Parse a job's case, dispersion, model and settings (cached per process)."""
+def prepare(job: EnsembleJob, *, enable_x64: bool = False) -> _Prepared:
+    """Parse a job's case, dispersion, model and settings (cached per process).
+
+    A float64 job needs `jax_enable_x64`: with `enable_x64` (fresh worker processes)
+    it is switched on, otherwise its absence raises `ValueError`.
+    """
     got = _PREPARED.get(job.compile_key)
     if got is None:
         from .engine import EnsembleSettings
 
         settings = EnsembleSettings(**dict(job.settings))
         if getattr(settings, "dtype", "float64") == "float64" and not jax.config.jax_enable_x64:
-            # Fresh worker processes (Dask): the job asks for float64.
+            if not enable_x64:
+                raise ValueError(
+                    "The ensemble runs in float64 (settings.dtype) but JAX is in float32 "
+                    "mode: call `jax.config.update('jax_enable_x64', True)` first, or use "
+                    "dtype='float32'."
+                )
             jax.config.update("jax_enable_x64", True)
         case = parse_case(job.case_text, source="<ensemble job>")
         got = _Prepared(
@@ -241,9 +254,17 @@ def _compiled(job: EnsembleJob, devices):
         else:
             from jax.sharding import AxisType, PartitionSpec as P
 
-            mesh = jax.make_mesh((len(devices),), ("sample",), axis_types=(AxisType.Auto,), devices=devices)
+            mesh = jax.make_mesh(
+                (len(devices),), ("sample",), axis_types=(AxisType.Auto,), devices=devices
+            )
             fn = jax.jit(
-                jax.shard_map(f, mesh=mesh, in_specs=(P(), P("sample")), out_specs=P("sample"))
+                jax.shard_map(
+                    f,
+                    mesh=mesh,
+                    in_specs=(P(), P("sample")),
+                    out_specs=P("sample"),
+                    check_vma=False,
+                )
             )
         _COMPILED[key] = fn
     return fn
@@ -254,25 +275,24 @@ def padded_size(job: EnsembleJob, n_devices: int = 1) -> int:
     return -(-job.chunk_size // n_devices) * n_devices
 
 
-def compute_chunk(job: EnsembleJob, index: int, *, devices=None) -> dict[str, np.ndarray]:
-    """Compute chunk `index` of `job`; returns `{variable: numpy array}` for its samples.
+def launch_chunk(job: EnsembleJob, index: int, *, devices=None):
+    """Dispatch chunk `index` (asynchronously: JAX returns before the work is done).
 
-    **Arguments:**
-
-    - `job`: the [`EnsembleJob`].
-    - `index`: chunk number, `0 ≤ index < job.n_chunks`.
-    - `devices`: `None` to run on the default device, or a sequence of local devices to
-      shard the chunk's samples across (`shard_map`).
-
-    Inputs appear under their case keys; outputs as in `output.OUTPUT_VARIABLES`.
+    **Returns:** a handle for [`collect_chunk`].
     """
     if not 0 <= index < job.n_chunks:
         raise ValueError(f"chunk index {index} outside [0, {job.n_chunks}).")
-    start, stop = job.chunk_range(index)
+    start, _ = job.chunk_range(index)
     fn = _compiled(job, devices)
     size = padded_size(job, 1 if devices is None else len(devices))
     indices = np.arange(start, start + size, dtype=np.uint32)
-    draws, out = fn(jnp.asarray(job.seed, dtype=jnp.uint32), jnp.asarray(indices))
+    return index, fn(jnp.asarray(job.seed, dtype=jnp.uint32), jnp.asarray(indices))
+
+
+def collect_chunk(job: EnsembleJob, handle) -> dict[str, np.ndarray]:
+    """Wait for a launched chunk and return `{variable: numpy array}` for its samples."""
+    index, (draws, out) = handle
+    start, stop = job.chunk_range(index)
     n = stop - start
     arrays = {k: np.asarray(v)[:n] for k, v in draws.items()}
     final_xi = np.asarray(out.final_xi)[:n]
@@ -296,6 +316,21 @@ def compute_chunk(job: EnsembleJob, index: int, *, devices=None) -> dict[str, np
             history_roll_rate=np.asarray(out.history_roll_rate)[:n],
         )
     return arrays
+
+
+def compute_chunk(job: EnsembleJob, index: int, *, devices=None) -> dict[str, np.ndarray]:
+    """Compute chunk `index` of `job`; returns `{variable: numpy array}` for its samples.
+
+    **Arguments:**
+
+    - `job`: the [`EnsembleJob`].
+    - `index`: chunk number, `0 ≤ index < job.n_chunks`.
+    - `devices`: `None` to run on the default device, or a sequence of local devices to
+      shard the chunk's samples across (`shard_map`).
+
+    Inputs appear under their case keys; outputs as in `output.OUTPUT_VARIABLES`.
+    """
+    return collect_chunk(job, launch_chunk(job, index, devices=devices))
 
 
 # --- the run ------------------------------------------------------------------------------
@@ -488,7 +523,9 @@ def _run(job, executor, out, resume, progress, keep_chunks, report):
                     "file": _chunk_file(run_dir, index).name,
                     "start": start,
                     "stop": stop,
-                    "counts": {n: int(np.sum(arrays["result"] == i)) for i, n in enumerate(_result_names())},
+                    "counts": {
+                        n: int(np.sum(arrays["result"] == i)) for i, n in enumerate(_result_names())
+                    },
                 }
                 write_json(manifest, run_dir / _MANIFEST)
             else:
@@ -507,7 +544,9 @@ def _run(job, executor, out, resume, progress, keep_chunks, report):
         ds.attrs.update(attrs)
         return ds
     t0 = time.perf_counter()
-    merge_chunks([_chunk_file(run_dir, c) for c in all_chunks], out, n_samples=job.n_samples, attrs=attrs)
+    merge_chunks(
+        [_chunk_file(run_dir, c) for c in all_chunks], out, n_samples=job.n_samples, attrs=attrs
+    )
     info["merge_s"] = time.perf_counter() - t0
     if not keep_chunks:
         shutil.rmtree(run_dir)

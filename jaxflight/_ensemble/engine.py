@@ -31,16 +31,16 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 from .._models import AbstractModel
 from .._parameters import NondimensionalParameters
 from .._results import RESULTS
-from ._integrators import TABLEAUS, rk_step
+from ._integrators import TABLEAUS, rk_step_fsal
 from .engine_forms import form_of
 
 #: Default fixed step (s of flight) per method: the largest step meeting the accuracy target
 #: of the resonance-mc benchmark (median error ≤ 1e-6 rad in ξ and ≤ 1e-6 relative in roll rate
 #: at 20 s, against a rtol 1e-11 reference; Table 1 missile, V/d ≈ 904 calibers/s).
 DEFAULT_DT = {
-    "rk4-phasor": 1.0e-3,
-    "dopri5-phasor": 2.0e-3,
-    "dop853-phasor": 5.0e-3,
+    "rk4-phasor": 8.0e-3,
+    "dopri5-phasor": 2.0e-2,
+    "dop853-phasor": 8.0e-2,
 }
 METHODS = tuple(DEFAULT_DT)
 DTYPES = ("float64", "float32")
@@ -97,7 +97,10 @@ class EnsembleSettings(eqx.Module):
     lock_in_window: float = eqx.field(default=5.0, static=True)
     history_every: int | None = eqx.field(default=None, static=True)
     dtype: str = eqx.field(default="float64", static=True)
+    aoa_substeps: int = eqx.field(default=8, static=True)
     segment: int | None = eqx.field(default=None, static=True)
+    unroll: bool = eqx.field(default=False, static=True)
+    tile: int | None = eqx.field(default=1024, static=True)
 
     def __check_init__(self):
         def positive(name, value, unit=""):
@@ -112,7 +115,7 @@ class EnsembleSettings(eqx.Module):
             positive("dt", self.dt, " (s)")
         positive("lock_in_tolerance", self.lock_in_tolerance)
         positive("lock_in_window", self.lock_in_window, " (s)")
-        for name in ("history_every", "segment"):
+        for name in ("history_every", "segment", "aoa_substeps", "tile"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
                 raise ValueError(f"`{name}` must be a positive integer or None, got {v!r}.")
@@ -192,6 +195,34 @@ def _where(mask, new, old):
 def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
     with _LOCK:
         _TRACES["run_chunk"] += 1
+    n = xi0.shape[0]
+    tile = settings.tile
+    if tile is None or n <= tile:
+        return _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0)
+    # Tiles run one after another, so the RK stages of one tile stay in cache; padding
+    # repeats sample 0 (discarded).
+    n_tiles = -(-n // tile)
+    pad = n_tiles * tile - n
+
+    def split(x):
+        if jnp.ndim(x) == 0:
+            return x
+        x = jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
+        return x.reshape((n_tiles, tile) + x.shape[1:])
+
+    per_sample = jax.tree.map(lambda x: jnp.ndim(x) > 0, params)
+    tiled_params = jax.tree.map(split, params)
+    dyn, static = eqx.partition(tiled_params, per_sample)
+
+    def one(args):
+        dyn_i, a, b, c, d = args
+        return _run_tile(form, settings, eqx.combine(dyn_i, static), a, b, c, d)
+
+    out = jax.lax.map(one, (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0)))
+    return jax.tree.map(lambda x: x.reshape((n_tiles * tile,) + x.shape[2:])[:n], out)
+
+
+def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
     tableau = TABLEAUS[settings.method.removesuffix("-phasor")]
     real = xi0.real.dtype
     n_samples = xi0.shape[0]
@@ -218,8 +249,10 @@ def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
     result = jnp.where(
         finite, jnp.where(diverged, RESULTS.diverged, RESULTS.successful), RESULTS.nonfinite
     ).astype(jnp.int32)
+    k = form.rhs(zeros, y, args)
     carry0 = dict(
         y=y,
+        k=jax.tree.map(lambda a: jnp.where(finite, a, jnp.zeros_like(a)), k),
         active=finite & ~diverged,
         result=result,
         s_stop=zeros,
@@ -229,26 +262,51 @@ def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
         n=jnp.zeros((), real),
     )
 
+    # Hermite cubic weights at the interior dense points θ = j/m, j = 1..m−1.
+    m = settings.aoa_substeps
+    theta = [j / m for j in range(1, m)]  # Python floats: weak types keep the dtype
+    w00 = [2 * t**3 - 3 * t**2 + 1 for t in theta]
+    w10 = [t**3 - 2 * t**2 + t for t in theta]
+    w01 = [-2 * t**3 + 3 * t**2 for t in theta]
+    w11 = [t**3 - t**2 for t in theta]
+
     def step(c, _):
         s = c["n"] * h
         active = c["active"]
-        y_new = rk_step(tableau, form.rhs, s, form.safe(c["y"], active), h, args)
+        y_in = form.safe(c["y"], active)
+        k_in = jax.tree.map(lambda k: jnp.where(active, k, jnp.zeros_like(k)), c["k"])
+        y_new, k_new = rk_step_fsal(
+            tableau, form.rhs, s, y_in, k_in, h, args, unroll=settings.unroll
+        )
         y_new = form.renormalise(y_new)
         s_new = s + h
         xi, pbar = form.observe(y_new, const)
         a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
-        finite = _all_finite(y_new)
+        s_a2 = s_new
+        if m > 1:
+            # Max of |ξ| between step points from the Hermite cubic on (ξ, ξ') at both ends.
+            xi0 = form.observe(y_in, const)[0]
+            d0 = h * form.xi_rate(k_in, const)
+            d1 = h * form.xi_rate(k_new, const)
+            for j in range(m - 1):
+                xj = w00[j] * xi0 + w10[j] * d0 + w01[j] * xi + w11[j] * d1
+                aj = jnp.real(xj) ** 2 + jnp.imag(xj) ** 2
+                up = aj > a2
+                a2 = jnp.where(up, aj, a2)
+                s_a2 = jnp.where(up, s + theta[j] * h, s_a2)
+        finite = _all_finite(y_new) & _all_finite(k_new)
         ok = active & finite
         div = ok & (a2 > lim2)
         bad = active & ~finite
         better = ok & (a2 > c["a2max"])
         c = dict(
             y=_where(ok, y_new, c["y"]),
+            k=_where(ok, k_new, c["k"]),
             active=ok & ~div,
             result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
             s_stop=jnp.where(div | bad, s_new, c["s_stop"]),
             a2max=jnp.where(better, a2, c["a2max"]),
-            s_max=jnp.where(better, s_new, c["s_max"]),
+            s_max=jnp.where(better, s_a2, c["s_max"]),
             s_out=jnp.where(ok & outside(pbar), s_new, c["s_out"]),
             n=c["n"] + 1,
         )

@@ -55,6 +55,10 @@ class AbstractForm(eqx.Module):
         """`(ξ, p̄)`: complex angle of attack (non-rolling frame) and p d/V."""
         raise NotImplementedError
 
+    def xi_rate(self, k, const):
+        """ξ' (per caliber) from the derivative of the engine state."""
+        raise NotImplementedError
+
     def model_state(self, y, const):
         """Model state layout, `(k, N)`, angles as angles."""
         raise NotImplementedError
@@ -101,6 +105,9 @@ class YawRollForm(AbstractForm):
     def observe(self, y, const):
         return y[0], y[4]
 
+    def xi_rate(self, k, const):
+        return k[0]
+
     def model_state(self, y, const):
         xi, mu, _, phi, pbar = y
         return pack(xi, mu, phi, pbar)
@@ -144,6 +151,10 @@ class InducedRollForm(AbstractForm):
     def observe(self, y, const):
         k1, k2 = const
         return k1 * y[0] + k2 * y[1], y[6]
+
+    def xi_rate(self, k, const):
+        k1, k2 = const
+        return k1 * k[0] + k2 * k[1]
 
     def model_state(self, y, const):
         _, _, psi1, psi2, _, phi, pbar = y

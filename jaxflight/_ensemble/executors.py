@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterator, Sequence
 import jax
 import numpy as np
 
-from .driver import EnsembleJob, compute_chunk
+from .driver import EnsembleJob, collect_chunk, compute_chunk, launch_chunk, prepare
 
 _log = logging.getLogger(__name__)
 
@@ -42,42 +42,78 @@ class AbstractExecutor(abc.ABC):
         """Release resources (clusters started by the executor)."""
 
 
+def _chunk_error(job, index, tries, e):
+    return ChunkError(
+        f"chunk {index} (samples {job.chunk_range(index)}) failed {tries} time(s): "
+        f"{type(e).__name__}: {e}. Finished chunks are kept; rerun with --resume after "
+        "fixing the cause."
+    )
+
+
 def _with_retries(fn, job, index, retries, **kw):
     for attempt in range(retries + 1):
         try:
             return fn(job, index, **kw)
         except Exception as e:  # a chunk's failure is retried, then reported by name
             if attempt == retries:
-                raise ChunkError(
-                    f"chunk {index} (samples {job.chunk_range(index)}) failed {retries + 1} "
-                    f"time(s): {type(e).__name__}: {e}. Finished chunks are kept; rerun with "
-                    "--resume after fixing the cause."
-                ) from e
+                raise _chunk_error(job, index, retries + 1, e) from e
             _log.warning("chunk %d failed (%s); retrying", index, e)
+
+
+def _pipelined(job, indices, retries, devices):
+    # Dispatch chunk i+1 before collecting chunk i: the device computes while the driver
+    # converts and writes the previous chunk (two chunks in flight at most).
+    pending = None
+    for index in [*indices, None]:
+        handle = None
+        if index is not None:
+            try:
+                handle = launch_chunk(job, index, devices=devices)
+            except Exception:
+                handle = None  # retried synchronously below
+        if pending is not None:
+            p_index, p_handle = pending
+            try:
+                if p_handle is None:
+                    raise RuntimeError("launch failed")
+                arrays = collect_chunk(job, p_handle)
+            except Exception as e:
+                if retries == 0:
+                    raise _chunk_error(job, p_index, 1, e) from e
+                _log.warning("chunk %d failed (%s); retrying", p_index, e)
+                arrays = _with_retries(compute_chunk, job, p_index, retries - 1, devices=devices)
+            yield p_index, arrays
+        pending = None if index is None else (index, handle)
 
 
 class LocalExecutor(AbstractExecutor):
     """Chunks one after another on JAX's default device.
 
+    The next chunk is dispatched before the previous one is written, so writing overlaps
+    computing (at most two chunks in memory).
+
     **Arguments:**
 
     - `retries`: how many times a chunk that raises is tried again (default 1).
     - `task`: the chunk function `(job, index) -> arrays` (default
-      [`compute_chunk`]; replaceable for testing).
+      [`compute_chunk`], pipelined; a custom task runs synchronously — for testing).
     """
 
     def __init__(self, *, retries: int = 1, task: Callable | None = None):
         self.retries = retries
-        self.task = compute_chunk if task is None else task
+        self.task = task
 
     def map_chunks(self, job, indices):
+        if self.task is None:
+            yield from _pipelined(job, indices, self.retries, None)
+            return
         for index in indices:
             yield index, _with_retries(self.task, job, index, self.retries)
 
 
 class ShardedExecutor(AbstractExecutor):
     """Each chunk's samples split across local devices (`jax.shard_map`, mesh axis
-    `sample`, `AxisType.Auto`).
+    `sample`, `AxisType.Auto`), pipelined like [`LocalExecutor`].
 
     **Arguments:**
 
@@ -93,12 +129,12 @@ class ShardedExecutor(AbstractExecutor):
         self.retries = retries
 
     def map_chunks(self, job, indices):
-        for index in indices:
-            yield index, _with_retries(compute_chunk, job, index, self.retries, devices=self.devices)
+        yield from _pipelined(job, indices, self.retries, self.devices)
 
 
 def _dask_task(task, job, index):
-    # Runs on a worker: JAX config comes from the job (`driver.prepare`).
+    # Runs on a worker process: a float64 job switches JAX to float64 there.
+    prepare(job, enable_x64=True)
     return index, task(job, index)
 
 
@@ -152,7 +188,12 @@ class DaskExecutor(AbstractExecutor):
 
         futures = [
             self.client.submit(
-                _dask_task, self.task, job, index, retries=self.retries, pure=False,
+                _dask_task,
+                self.task,
+                job,
+                index,
+                retries=self.retries,
+                pure=False,
                 key=f"jaxflight-chunk-{job.fingerprint[:12]}-{index}",
             )
             for index in indices

@@ -30,13 +30,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output netCDF file, e.g. results.nc")
     p.add_argument("--chunk", type=int, default=None, help="samples per chunk (default 4096)")
     p.add_argument(
-        "--executor", choices=("local", "sharded", "dask"), default="local",
+        "--executor",
+        choices=("local", "sharded", "dask"),
+        default="local",
         help="local (default), sharded across local devices, or a Dask cluster",
     )
     p.add_argument("--scheduler", help="Dask scheduler address (default: a local 2-worker cluster)")
     p.add_argument("--workers", type=int, default=None, help="workers of the local Dask cluster")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted run (skip finished chunks)")
-    p.add_argument("--keep-chunks", action="store_true", help="keep the per-chunk files after merging")
+    p.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run (skip finished chunks)"
+    )
+    p.add_argument(
+        "--keep-chunks", action="store_true", help="keep the per-chunk files after merging"
+    )
     p.add_argument("--method", help="engine method (dop853-phasor, dopri5-phasor, rk4-phasor)")
     p.add_argument("--dt", type=float, help="engine step, s of flight")
     p.add_argument("--history-every", type=int, help="save decimated histories every K steps")
@@ -121,11 +127,18 @@ def run(args) -> int:
         for k in ("p_diverged", "p_lock_in", "p_failed"):
             p = out[k]
             out[k] = {"estimate": p.estimate, "low": p.low, "high": p.high, "k": p.k, "n": p.n}
-        out["max_total_aoa_quantiles"] = {str(k): v for k, v in out["max_total_aoa_quantiles"].items()}
+        out["max_total_aoa_quantiles"] = {
+            str(k): v for k, v in out["max_total_aoa_quantiles"].items()
+        }
         out["max_total_aoa_quantiles_successful"] = {
             str(k): v for k, v in out["max_total_aoa_quantiles_successful"].items()
         }
-        out.update(out_file=args.out, wall_time_s=round(wall, 3), chunks_computed=len(report["computed"]), chunks_skipped=len(report["skipped"]))
+        out.update(
+            out_file=args.out,
+            wall_time_s=round(wall, 3),
+            chunks_computed=len(report["computed"]),
+            chunks_skipped=len(report["skipped"]),
+        )
         print(json.dumps(out, indent=2))
     else:
         print(f"case             {case.source} (model: {case.run.model}, seed {args.seed})")

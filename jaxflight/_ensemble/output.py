@@ -146,12 +146,18 @@ def merge_chunks(
                         for dim, d in src.dimensions.items():
                             dst.createDimension(dim, n_samples if dim == "sample" else len(d))
                         for name, var in src.variables.items():
-                            fill = var.getncattr("_FillValue") if "_FillValue" in var.ncattrs() else None
+                            fill = (
+                                var.getncattr("_FillValue")
+                                if "_FillValue" in var.ncattrs()
+                                else None
+                            )
                             v = dst.createVariable(
                                 name, var.dtype, var.dimensions, fill_value=fill, zlib=False
                             )
                             v.set_auto_maskandscale(False)
-                            v.setncatts({a: var.getncattr(a) for a in var.ncattrs() if a != "_FillValue"})
+                            v.setncatts(
+                                {a: var.getncattr(a) for a in var.ncattrs() if a != "_FillValue"}
+                            )
                         dst.setncatts({a: src.getncattr(a) for a in src.ncattrs()})
                     m = len(src.dimensions["sample"])
                     for name, var in src.variables.items():

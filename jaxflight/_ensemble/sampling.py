@@ -124,7 +124,9 @@ def apply_samples(case, values: Mapping[str, Array], *, n: int | None = None):
     def one(*vals):
         v = dict(zip(names, vals))
         veh = base.vehicle
-        vehicle = Vehicle(**{k: v.get(k, getattr(veh, k)) for k in ("diameter", "mass", "Ix", "Iy")})
+        vehicle = Vehicle(
+            **{k: v.get(k, getattr(veh, k)) for k in ("diameter", "mass", "Ix", "Iy")}
+        )
         fl = base.flight
         if "mach" in v or "altitude" in v:
             flight = FlightCondition.from_mach_altitude(

@@ -84,7 +84,9 @@ def beta_cdf(x: float, a: float, b: float) -> float:
         return 0.0
     if x >= 1:
         return 1.0
-    lbt = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    lbt = (
+        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    )
     if x < (a + 1) / (a + b + 2):
         return math.exp(lbt) * _betacf(a, b, x) / a
     return 1.0 - math.exp(lbt) * _betacf(b, a, 1 - x) / b
@@ -194,7 +196,9 @@ def summarize(
         "n_samples": int(result.size),
         "counts": RESULTS.counts(result),
         "p_diverged": probability(result == RESULTS.diverged, confidence=confidence, method=method),
-        "p_lock_in": probability(np.asarray(ds["lock_in"].values, bool), confidence=confidence, method=method),
+        "p_lock_in": probability(
+            np.asarray(ds["lock_in"].values, bool), confidence=confidence, method=method
+        ),
         "p_failed": probability(failed, confidence=confidence, method=method),
         "max_total_aoa_quantiles": quantiles(aoa, qs),
         "max_total_aoa_quantiles_successful": quantiles(aoa[ok], qs),
@@ -209,13 +213,20 @@ def format_summary(summary: dict, *, max_listed: int = 20) -> str:
     lines.append(f"results          {counts}")
     lines.append(f"P(diverged)      {summary['p_diverged']}")
     lines.append(f"P(lock-in)       {summary['p_lock_in']}")
-    q = summary["max_total_aoa_quantiles"]
-    qtxt = ", ".join(f"q{100 * k:g} {math.degrees(v):.3f}" for k, v in q.items())
-    lines.append(f"max α_T (deg)    {qtxt}")
+    for key, what in (
+        ("max_total_aoa_quantiles", "all samples"),
+        ("max_total_aoa_quantiles_successful", "successful"),
+    ):
+        qtxt = ", ".join(f"q{100 * k:g} {math.degrees(v):.3f}" for k, v in summary[key].items())
+        lines.append(f"max α_T (deg)    {qtxt} ({what})")
     failed = summary["failed_samples"]
     if failed:
-        shown = ", ".join(map(str, failed[:max_listed])) + (" …" if len(failed) > max_listed else "")
-        lines.append(f"FAILED samples   {len(failed)} (integration failed, kept and flagged): {shown}")
+        shown = ", ".join(map(str, failed[:max_listed])) + (
+            " …" if len(failed) > max_listed else ""
+        )
+        lines.append(
+            f"FAILED samples   {len(failed)} (integration failed, kept and flagged): {shown}"
+        )
     return "\n".join(lines)
 
 
@@ -226,7 +237,9 @@ def _outcome_values(ds, outcome):
     if callable(outcome):
         return np.asarray(outcome(ds), dtype=float), getattr(outcome, "__name__", "outcome")
     if outcome in RESULTS.names:
-        return (np.asarray(ds["result"].values) == RESULTS.names.index(outcome)).astype(float), f"P({outcome})"
+        return (np.asarray(ds["result"].values) == RESULTS.names.index(outcome)).astype(
+            float
+        ), f"P({outcome})"
     if outcome not in ds:
         raise KeyError(
             f"outcome {outcome!r} is neither a variable of the dataset "
@@ -264,11 +277,30 @@ def binned_outcome(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, b
 
 
 def _inputs(ds):
-    skip = {"max_total_aoa", "time_of_max_aoa", "final_roll_rate", "final_alpha", "final_beta", "lock_in", "result", "stop_time"}
+    skip = {
+        "max_total_aoa",
+        "time_of_max_aoa",
+        "final_roll_rate",
+        "final_alpha",
+        "final_beta",
+        "lock_in",
+        "result",
+        "stop_time",
+    }
     return [str(v) for v in ds.data_vars if ds[v].dims == ("sample",) and v not in skip]
 
 
-def outcome_map(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, bins=(30, 30), ax=None, cmap="viridis", **kwargs):
+def plot_outcome_map(
+    ds: xr.Dataset,
+    x: str,
+    y: str,
+    outcome="max_total_aoa",
+    *,
+    bins=(30, 30),
+    ax=None,
+    cmap="viridis",
+    **kwargs,
+):
     """Plot [`binned_outcome`] as a colour map over two inputs (the sensitivity maps of
     Figs. 11 and 38 of the cruciform paper, e.g. k₁ against the initial phase θ₁).
 
@@ -295,7 +327,15 @@ def _axis_label(ds, name):
     return f"{name} ({units})" if units and units != "1" else name
 
 
-def histogram(ds: xr.Dataset, var: str = "max_total_aoa", *, bins=50, by_result: bool = True, ax=None, degrees=None):
+def plot_histogram(
+    ds: xr.Dataset,
+    var: str = "max_total_aoa",
+    *,
+    bins=50,
+    by_result: bool = True,
+    ax=None,
+    degrees=None,
+):
     """Histogram of a per-sample variable, stacked by result code if `by_result`.
 
     `degrees` (default: True for `max_total_aoa`) converts radians to degrees.
@@ -335,6 +375,63 @@ def mean_max_aoa(out) -> jax.Array:
     return jnp.mean(out.max_total_aoa)
 
 
+def statistic_function(
+    case,
+    statistic: Callable = mean_max_aoa,
+    wrt: Sequence[str] = ("Cl0",),
+    *,
+    n_samples: int,
+    seed: int,
+    dispersion=None,
+    settings=None,
+    model: str | None = None,
+):
+    """An ensemble statistic as a jitted function of nominal case values.
+
+    **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
+    the study (fixed draws) with the keys of `wrt` set to the given values, and `x0` holds
+    their nominal values (arrays). Differentiate `f` with `jax.grad` / `jax.jacfwd`, or
+    evaluate it at perturbed values (finite differences). Arguments as for
+    [`statistic_gradient`].
+    """
+    from .dispersion import DISPERSIBLE_KEYS
+    from .driver import make_job, prepare
+    from .engine import run_chunk
+    from .sampling import apply_samples, draw, nominal_value
+
+    job = make_job(
+        case,
+        n_samples=n_samples,
+        seed=seed,
+        dispersion=dispersion,
+        chunk_size=n_samples,
+        settings=settings,
+        model=model,
+    )
+    prep = prepare(job)
+    allowed = {k for keys in DISPERSIBLE_KEYS.values() for k in keys}
+    wrt = tuple(wrt)
+    for k in wrt:
+        if k not in allowed:
+            raise ValueError(
+                f"cannot differentiate with respect to `{k}`; case keys: {', '.join(sorted(allowed))}."
+            )
+        if k in prep.dispersion.distributions:
+            raise ValueError(
+                f"`{k}` is dispersed; differentiate with respect to nominal (non-dispersed) keys only."
+            )
+    dtype = prep.dtype
+    x0 = {k: jnp.asarray(float(nominal_value(prep.case, k)), dtype) for k in wrt}
+    draws = draw(prep.dispersion, job.seed, jnp.arange(n_samples, dtype=jnp.uint32), dtype=dtype)
+
+    @jax.jit
+    def f(x):
+        inputs = apply_samples(prep.case, {**draws, **x}, n=n_samples)
+        return statistic(run_chunk(prep.model, *inputs, prep.settings))
+
+    return f, x0
+
+
 def statistic_gradient(
     case,
     statistic: Callable = mean_max_aoa,
@@ -359,7 +456,7 @@ def statistic_gradient(
     **Arguments:**
 
     - `case`: the nominal [`jaxflight.Case`][].
-    - `statistic`: `ChunkOutputs -> scalar` (default: mean of `max_total_aoa`).
+    - `statistic`: `ChunkOutputs -> scalar` (default: mean of `max_total_aoa`, rad).
     - `wrt`: case keys (coefficients, mass properties, flight condition, initial state)
       that are not dispersed; values in case-file units.
     - `n_samples`, `seed`, `dispersion`, `settings`, `model`: as for [`run_ensemble`];
@@ -368,36 +465,23 @@ def statistic_gradient(
 
     **Returns:** `(value, {key: d statistic / d key})`.
     """
-    from .dispersion import DISPERSIBLE_KEYS
-    from .driver import make_job, prepare
-    from .engine import run_chunk
-    from .sampling import apply_samples, draw, nominal_value
-
-    job = make_job(case, n_samples=n_samples, seed=seed, dispersion=dispersion, chunk_size=n_samples, settings=settings, model=model)
-    prep = prepare(job)
-    allowed = {k for keys in DISPERSIBLE_KEYS.values() for k in keys}
-    wrt = tuple(wrt)
-    for k in wrt:
-        if k not in allowed:
-            raise ValueError(f"cannot differentiate with respect to `{k}`; case keys: {', '.join(sorted(allowed))}.")
-        if k in prep.dispersion.distributions:
-            raise ValueError(f"`{k}` is dispersed; differentiate with respect to nominal (non-dispersed) keys only.")
     if mode not in ("reverse", "forward"):
         raise ValueError(f"`mode` must be 'reverse' or 'forward', got {mode!r}.")
-    dtype = prep.dtype
-    x0 = {k: jnp.asarray(float(nominal_value(prep.case, k)), dtype) for k in wrt}
-    draws = draw(prep.dispersion, job.seed, jnp.arange(n_samples, dtype=jnp.uint32), dtype=dtype)
-
-    @jax.jit
-    def f(x):
-        inputs = apply_samples(prep.case, {**draws, **x}, n=n_samples)
-        return statistic(run_chunk(prep.model, *inputs, prep.settings))
-
+    f, x0 = statistic_function(
+        case,
+        statistic,
+        wrt,
+        n_samples=n_samples,
+        seed=seed,
+        dispersion=dispersion,
+        settings=settings,
+        model=model,
+    )
     if mode == "reverse":
         value, grad = jax.value_and_grad(f)(x0)
     else:
-        value = f(x0)
-        grad = jax.jacfwd(f)(x0)
+        value, tangent = jax.jit(lambda x: (f(x), jax.jacfwd(f)(x)))(x0)
+        grad = tangent
     return float(value), {k: float(v) for k, v in grad.items()}
 
 
@@ -408,11 +492,12 @@ __all__ = [
     "binned_outcome",
     "clopper_pearson_interval",
     "format_summary",
-    "histogram",
+    "plot_histogram",
     "mean_max_aoa",
-    "outcome_map",
+    "plot_outcome_map",
     "probability",
     "quantiles",
+    "statistic_function",
     "statistic_gradient",
     "summarize",
     "wilson_interval",

@@ -30,7 +30,9 @@ def key_values(text: str, *, what: str, allowed=None) -> dict[str, str]:
             raise argparse.ArgumentTypeError(f"{what}: expected NAME=VALUE, got {item!r}")
         k, v = (s.strip() for s in item.split("=", 1))
         if allowed is not None and k not in allowed:
-            raise argparse.ArgumentTypeError(f"{what}: unknown name {k!r}; known: {', '.join(allowed)}")
+            raise argparse.ArgumentTypeError(
+                f"{what}: unknown name {k!r}; known: {', '.join(allowed)}"
+            )
         out[k] = v
     return out
 

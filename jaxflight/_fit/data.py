@@ -100,8 +100,7 @@ class FlightData:
             bad = np.flatnonzero(~(np.isfinite(s) & (s > 0)))
             if bad.size:
                 raise ObservationError(
-                    f"{where}: sigma_{ch} must be finite and > 0; bad at rows "
-                    f"{_rows(bad)}."
+                    f"{where}: sigma_{ch} must be finite and > 0; bad at rows {_rows(bad)}."
                 )
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "values", values)
@@ -231,7 +230,9 @@ def _parse_float(text, where, row, col):
     try:
         return float(text)
     except ValueError:
-        raise ObservationError(f"{where}: row {row}, column {col!r}: not a number: {text!r}.") from None
+        raise ObservationError(
+            f"{where}: row {row}, column {col!r}: not a number: {text!r}."
+        ) from None
 
 
 def read_csv(
@@ -319,7 +320,9 @@ def read_csv(
         if "case" in col:
             paths = {body[i][col["case"]].strip() for i in idx}
             if len(paths) != 1:
-                raise ObservationError(f"{where}: the 'case' column differs within the flight: {sorted(paths)}.")
+                raise ObservationError(
+                    f"{where}: the 'case' column differs within the flight: {sorted(paths)}."
+                )
             (p,) = paths
             if p:
                 fcase = load_case((path.parent / p) if not Path(p).is_absolute() else Path(p))
@@ -400,7 +403,11 @@ def write_netcdf(data: RangeData, path: str | Path) -> None:
 
     variables = {"time": (("flight", "station"), pad(lambda f: f.time), {"units": "s"})}
     for c in data.channels:
-        variables[c] = (("flight", "station"), pad(lambda f, c=c: f.values.get(c)), {"units": CHANNEL_UNITS[c]})
+        variables[c] = (
+            ("flight", "station"),
+            pad(lambda f, c=c: f.values.get(c)),
+            {"units": CHANNEL_UNITS[c]},
+        )
         if any(c in f.sigma for f in data.flights):
             variables[f"sigma_{c}"] = (
                 ("flight", "station"),
@@ -472,11 +479,17 @@ def read_netcdf(path: str | Path, case: Case | None = None, *, missing: str = "e
         raise ObservationError(f"{src}: no 'time' variable (s).")
     chans = [c for c in CHANNELS if c in ds]
     if not chans:
-        raise ObservationError(f"{src}: no observation variable; give one of {', '.join(CHANNELS)}.")
+        raise ObservationError(
+            f"{src}: no observation variable; give one of {', '.join(CHANNELS)}."
+        )
     if case is None and "case" in ds.attrs:
         case = parse_case(str(ds.attrs["case"]), source=f"{src}:case")
     time = np.atleast_2d(np.asarray(ds["time"].values, dtype=float))
-    names = [str(x) for x in ds["flight"].values] if "flight" in ds.coords else [str(i + 1) for i in range(time.shape[0])]
+    names = (
+        [str(x) for x in ds["flight"].values]
+        if "flight" in ds.coords
+        else [str(i + 1) for i in range(time.shape[0])]
+    )
     flights = []
     for i, name in enumerate(names):
         where = f"{src}: flight {name!r}"
@@ -515,9 +528,7 @@ def read_observations(
         return read_csv(path, case, missing=missing)
     if suffix in (".nc", ".nc4", ".cdf", ".netcdf"):
         return read_netcdf(path, case, missing=missing)
-    raise ObservationError(
-        f"Cannot tell the format of {str(path)!r}: use a .csv or .nc file name."
-    )
+    raise ObservationError(f"Cannot tell the format of {str(path)!r}: use a .csv or .nc file name.")
 
 
 def write_observations(data: RangeData, path: str | Path) -> None:

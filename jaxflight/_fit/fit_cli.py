@@ -12,7 +12,9 @@ from .data import CHANNELS
 from .fitter import LOSSES, fit
 from .problem import FREE_NAMES
 
-_FREE_HELP = "; ".join(f"{k}: {v}" for k, v in COEFFICIENT_DOCS.items()) + "; trim: complex trim angle"
+_FREE_HELP = (
+    "; ".join(f"{k}: {v}" for k, v in COEFFICIENT_DOCS.items()) + "; trim: complex trim angle"
+)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -29,15 +31,34 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         epilog=f"Coefficient names for --free (case [aero] keys): {_FREE_HELP}.",
     )
     p.add_argument("data", help="observation file (.csv or .nc)")
-    p.add_argument("--case", required=False, help="shared case file (TOML); optional for netCDF files that embed one")
-    p.add_argument("--free", default="Cma,Cmgd2,Clgd4", help="comma-separated coefficients to fit (default %(default)s)")
-    p.add_argument("--guess", default="", help="starting values NAME=VALUE,... (override the case's [aero])")
+    p.add_argument(
+        "--case",
+        required=False,
+        help="shared case file (TOML); optional for netCDF files that embed one",
+    )
+    p.add_argument(
+        "--free",
+        default="Cma,Cmgd2,Clgd4",
+        help="comma-separated coefficients to fit (default %(default)s)",
+    )
+    p.add_argument(
+        "--guess", default="", help="starting values NAME=VALUE,... (override the case's [aero])"
+    )
     p.add_argument("--bounds", default="", help="bounds NAME=LO:HI,... (either side may be empty)")
-    p.add_argument("--sigma", default="", help="noise sigma per channel, e.g. alpha=0.1deg,roll_angle=0.5deg (rad unless 'deg')")
+    p.add_argument(
+        "--sigma",
+        default="",
+        help="noise sigma per channel, e.g. alpha=0.1deg,roll_angle=0.5deg (rad unless 'deg')",
+    )
     p.add_argument("--loss", default="l2", choices=LOSSES, help="l2, or huber/cauchy for outliers")
     p.add_argument("--starts", type=int, default=1, help="number of (batched) starts (default 1)")
     p.add_argument("--model", default=None, help="model name (default: the case's [run] model)")
-    p.add_argument("--missing", default="error", choices=("error", "mask"), help="NaN observations: report (default) or mask")
+    p.add_argument(
+        "--missing",
+        default="error",
+        choices=("error", "mask"),
+        help="NaN observations: report (default) or mask",
+    )
     p.add_argument("--max-iter", type=int, default=40, help="LM iterations per stage")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--report", default=None, help="directory for summary.txt, fit.json and figures")
@@ -48,7 +69,9 @@ def _parse(args):
     free = tuple(s.strip() for s in args.free.split(",") if s.strip())
     for n in free:
         if n not in FREE_NAMES:
-            raise ValueError(f"--free: unknown coefficient {n!r}; use case keys: {', '.join(FREE_NAMES)}")
+            raise ValueError(
+                f"--free: unknown coefficient {n!r}; use case keys: {', '.join(FREE_NAMES)}"
+            )
     guess = {k: float(v) for k, v in key_values(args.guess, what="--guess").items()}
     bounds = {}
     for k, v in key_values(args.bounds, what="--bounds").items():
@@ -56,7 +79,9 @@ def _parse(args):
             raise ValueError(f"--bounds {k}: expected LO:HI, got {v!r}")
         lo, hi = v.split(":", 1)
         bounds[k] = (float(lo) if lo.strip() else None, float(hi) if hi.strip() else None)
-    sigma = {k: angle(v) for k, v in key_values(args.sigma, what="--sigma", allowed=CHANNELS).items()}
+    sigma = {
+        k: angle(v) for k, v in key_values(args.sigma, what="--sigma", allowed=CHANNELS).items()
+    }
     return free, guess, bounds, sigma
 
 
@@ -69,7 +94,9 @@ def run(args) -> int:
         case = load_case(args.case) if args.case else None
         data = read_observations(args.data, case, missing=args.missing)
         if data.case is None and all(f.case is None for f in data.flights):
-            raise ValueError("no case: give --case CASE.toml (vehicle, flight condition, coefficients).")
+            raise ValueError(
+                "no case: give --case CASE.toml (vehicle, flight condition, coefficients)."
+            )
         result = fit(
             data,
             free=free,

@@ -120,7 +120,9 @@ def fit(
     """
     t_start = _time.perf_counter()
     if not isinstance(data, RangeData):
-        raise TypeError(f"`data` must be RangeData (see read_observations), got {type(data).__name__}.")
+        raise TypeError(
+            f"`data` must be RangeData (see read_observations), got {type(data).__name__}."
+        )
     if case is not None:
         data = data.with_case(case)
     if loss not in LOSSES:
@@ -142,7 +144,9 @@ def fit(
         target = ("trim_re", "trim_im") if key == "trim" else (key,)
         for t in target:
             if t not in names:
-                raise ValueError(f"`guess` names {key!r}, which is not in `free` ({', '.join(names)}).")
+                raise ValueError(
+                    f"`guess` names {key!r}, which is not in `free` ({', '.join(names)})."
+                )
         if key == "trim":
             value = complex(value)
             theta0[names.index("trim_re")], theta0[names.index("trim_im")] = value.real, value.imag
@@ -152,7 +156,9 @@ def fit(
     upper = np.full(len(names), np.inf)
     for key, (lo, hi) in dict(bounds or {}).items():
         if key not in names:
-            raise ValueError(f"`bounds` names {key!r}, which is not in `free` ({', '.join(names)}).")
+            raise ValueError(
+                f"`bounds` names {key!r}, which is not in `free` ({', '.join(names)})."
+            )
         i = names.index(key)
         lower[i] = -np.inf if lo is None else float(lo)
         upper[i] = np.inf if hi is None else float(hi)
@@ -175,7 +181,10 @@ def fit(
     )
     nf, k = len(data.flights), len(names)
     nuisance0 = np.stack(
-        [guess_initial_state(f, c, _config_with(c.config, names, theta0)) for f, c in zip(data.flights, cases)]
+        [
+            guess_initial_state(f, c, _config_with(c.config, names, theta0))
+            for f, c in zip(data.flights, cases)
+        ]
     )
 
     # Flattened observed rows: everything below works on these m rows.
@@ -184,9 +193,13 @@ def fit(
     y = np.asarray(problem.obs).ravel()[rows]
     has_sigma = np.asarray(problem.has_sigma).ravel()[rows]
     inv_sigma_given = np.asarray(problem.inv_sigma).ravel()[rows]
-    chan_of_row = np.broadcast_to(np.arange(len(CHANNELS))[None, :, None], observed.shape).ravel()[rows]
+    chan_of_row = np.broadcast_to(np.arange(len(CHANNELS))[None, :, None], observed.shape).ravel()[
+        rows
+    ]
     flight_of_row = np.broadcast_to(np.arange(nf)[:, None, None], observed.shape).ravel()[rows]
-    time_of_row = np.broadcast_to(np.asarray(problem.times)[:, None, :], observed.shape).ravel()[rows]
+    time_of_row = np.broadcast_to(np.asarray(problem.times)[:, None, :], observed.shape).ravel()[
+        rows
+    ]
     estimated = [c for j, c in enumerate(CHANNELS) if np.any((chan_of_row == j) & ~has_sigma)]
     m, n = rows.size, k + 6 * nf
     if m <= n:
@@ -241,7 +254,9 @@ def fit(
     spans = np.array([f.time[-1] - f.time[0] for f in data.flights])
     if isinstance(windows, str):
         if windows != "auto":
-            raise ValueError(f"`windows` must be 'auto' or a list of lengths in s, got {windows!r}.")
+            raise ValueError(
+                f"`windows` must be 'auto' or a list of lengths in s, got {windows!r}."
+            )
         per = _periods(data, cases, names, theta0, nuisance0)
         lengths, w_ = [], 1.5
         while np.any(w_ * per < spans):
@@ -286,8 +301,16 @@ def fit(
 
     # Stage 0: initial states only, on the first window.
     state = lm.init(evaluate, x0, y, weights(lengths[0], sig, robust))
-    state = lm.solve(state, evaluate, y, weights(lengths[0], sig, robust), active=active_nuis,
-                     lower=lo_all, upper=hi_all, max_iter=max_iter)
+    state = lm.solve(
+        state,
+        evaluate,
+        y,
+        weights(lengths[0], sig, robust),
+        active=active_nuis,
+        lower=lo_all,
+        upper=hi_all,
+        max_iter=max_iter,
+    )
     for wl in lengths:
         final = wl is lengths[-1]
         reweighting = bool(estimated) or loss != "l2"
@@ -297,15 +320,24 @@ def fit(
                 sig, robust = reweight(state, wl, sig)
             w = weights(wl, sig, robust)
             state = lm.reset(state, y, w)
-            state = lm.solve(state, evaluate, y, w, active=active_all, lower=lo_all, upper=hi_all,
-                             max_iter=max_iter)
+            state = lm.solve(
+                state,
+                evaluate,
+                y,
+                w,
+                active=active_all,
+                lower=lo_all,
+                upper=hi_all,
+                max_iter=max_iter,
+            )
     # One more noise/robust update so the reported sigmas match the final residuals.
     if estimated or loss != "l2":
         sig, robust = reweight(state, lengths[-1], sig)
         w = weights(lengths[-1], sig, robust)
         state = lm.reset(state, y, w)
-        state = lm.solve(state, evaluate, y, w, active=active_all, lower=lo_all, upper=hi_all,
-                         max_iter=max_iter)
+        state = lm.solve(
+            state, evaluate, y, w, active=active_all, lower=lo_all, upper=hi_all, max_iter=max_iter
+        )
     w = weights(lengths[-1], sig, robust)
 
     cost = np.where(state.ok, state.cost, np.inf)
@@ -318,19 +350,22 @@ def fit(
     chi2 = float(state.cost[best] / max(dof, 1))
     converged = bool(state.converged[best] and state.ok[best])
     if not state.ok[best]:
-        warns.insert(0, "the model run failed at the final estimates (diverged or max_steps); results are unreliable.")
+        warns.insert(
+            0,
+            "the model run failed at the final estimates (diverged or max_steps); results are unreliable.",
+        )
     elif not converged:
-        warns.insert(0, f"not converged in {max_iter} iterations of the final stage; raise `max_iter`.")
+        warns.insert(
+            0, f"not converged in {max_iter} iterations of the final stage; raise `max_iter`."
+        )
     if b > 1:
         good = np.isfinite(cost)
-        spread = np.ptp(state.x[good, :k], axis=0) if np.sum(good) > 1 else np.zeros(k)
         close = np.abs(cost[good] - cost[best]) <= 1e-6 * max(cost[best], 1.0)
         if np.sum(good) > 1 and np.any(~close):
             warns.append(
                 f"{int(np.sum(~close))} of {b} starts ended in other local minima (higher cost); "
                 "the best start is reported."
             )
-        del spread
     sigma_used = {}
     for j, c in enumerate(CHANNELS):
         sel = chan_of_row == j

@@ -52,7 +52,9 @@ def weighted_cost(pred, y, w):
     return np.sum(r * r, axis=-1)
 
 
-def init(evaluate: Evaluate, x0: np.ndarray, y: np.ndarray, w: np.ndarray, *, lam0: float = 1e-3) -> LMState:
+def init(
+    evaluate: Evaluate, x0: np.ndarray, y: np.ndarray, w: np.ndarray, *, lam0: float = 1e-3
+) -> LMState:
     """Evaluate the model at the starts `x0` (B, n) and set up the iteration."""
     x0 = np.asarray(x0, dtype=float)
     pred, jac, ok = evaluate(x0)
@@ -139,7 +141,9 @@ def step(
         s, predicted, g, d = _solve_step(jw, r, state.lam[i], active)
         trial[i] = np.clip(state.x[i] + s, lower, upper)
         # Scaled gradient: first-order optimality of the active parameters.
-        gscaled = np.max(np.abs(g[active]) / np.sqrt(d[active] * max(state.cost[i], 1e-300)), initial=0.0)
+        gscaled = np.max(
+            np.abs(g[active]) / np.sqrt(d[active] * max(state.cost[i], 1e-300)), initial=0.0
+        )
         info.append((predicted, gscaled))
     pending = ~state.done
     if not np.any(pending):
@@ -161,13 +165,23 @@ def step(
         rho = actual / predicted if predicted > 0 else -1.0
         if np.isfinite(cost_t[i]) and rho > 1e-4:
             small = actual <= ftol * cost[i]
-            x[i], pred[i], jac[i], ok[i], cost[i] = trial[i], pred_t[i], jac_t[i], ok_t[i], cost_t[i]
+            x[i], pred[i], jac[i], ok[i], cost[i] = (
+                trial[i],
+                pred_t[i],
+                jac_t[i],
+                ok_t[i],
+                cost_t[i],
+            )
             lam[i] *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
             nu[i] = 2.0
             if small:
                 done[i] = conv[i] = True
         else:
-            if np.isfinite(cost_t[i]) and 0 <= -actual <= ftol * cost[i] and predicted <= ftol * cost[i]:
+            if (
+                np.isfinite(cost_t[i])
+                and 0 <= -actual <= ftol * cost[i]
+                and predicted <= ftol * cost[i]
+            ):
                 done[i] = conv[i] = True
                 continue
             lam[i] *= nu[i]
@@ -194,5 +208,7 @@ def solve(
     for _ in range(max_iter):
         if np.all(state.done):
             break
-        state = step(state, evaluate, y, w, active=active, lower=lower, upper=upper, ftol=ftol, gtol=gtol)
+        state = step(
+            state, evaluate, y, w, active=active, lower=lower, upper=upper, ftol=ftol, gtol=gtol
+        )
     return state

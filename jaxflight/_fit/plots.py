@@ -10,7 +10,11 @@ _DEG = {"alpha", "beta", "roll_angle", "roll_rate"}
 
 
 def _scale(c):
-    return (np.rad2deg(1.0), "deg/s" if c == "roll_rate" else "deg") if c in _DEG else (1.0, CHANNEL_UNITS[c])
+    return (
+        (np.rad2deg(1.0), "deg/s" if c == "roll_rate" else "deg")
+        if c in _DEG
+        else (1.0, CHANNEL_UNITS[c])
+    )
 
 
 def plot_fit(result, directory, *, prefix: str = "fit") -> list[Path]:
@@ -29,7 +33,9 @@ def plot_fit(result, directory, *, prefix: str = "fit") -> list[Path]:
     chans = list(result.rms_channel)
     nf = len(result.flight_names)
     paths = []
-    fig, axes = plt.subplots(nf, len(chans), figsize=(3.6 * len(chans), 1.9 * nf + 0.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        nf, len(chans), figsize=(3.6 * len(chans), 1.9 * nf + 0.6), squeeze=False, sharex=True
+    )
     for i in range(nf):
         t = result.times[i]
         for j, c in enumerate(chans):
@@ -51,7 +57,9 @@ def plot_fit(result, directory, *, prefix: str = "fit") -> list[Path]:
     plt.close(fig)
     paths.append(p)
 
-    fig, axes = plt.subplots(len(chans), 1, figsize=(7.5, 1.8 * len(chans) + 0.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        len(chans), 1, figsize=(7.5, 1.8 * len(chans) + 0.6), squeeze=False, sharex=True
+    )
     for j, c in enumerate(chans):
         ax = axes[j, 0]
         sig = result.sigma[c]
@@ -61,8 +69,11 @@ def plot_fit(result, directory, *, prefix: str = "fit") -> list[Path]:
                 ax.plot(result.times[i], r, ".", ms=2, label=f"{result.flight_names[i]}")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(f"{c} / σ")
-        ax.set_title(f"{c}: residual RMS {np.rad2deg(result.rms_channel[c]):.3g} "
-                     f"{'deg/s' if c == 'roll_rate' else 'deg'}, σ = {np.rad2deg(sig):.3g}", fontsize=9)
+        ax.set_title(
+            f"{c}: residual RMS {np.rad2deg(result.rms_channel[c]):.3g} "
+            f"{'deg/s' if c == 'roll_rate' else 'deg'}, σ = {np.rad2deg(sig):.3g}",
+            fontsize=9,
+        )
     axes[-1, 0].set_xlabel("time since first station (s)")
     fig.tight_layout()
     p = directory / f"{prefix}_residuals.png"

@@ -28,7 +28,14 @@ from .data import CHANNELS
 #: Names the fitter accepts in `free`: the case keys, and `trim` (two real parameters).
 FREE_NAMES: tuple[str, ...] = (*COEFFICIENT_NAMES, "trim")
 #: Names of the per-flight nuisance parameters (direct initial state), with units.
-NUISANCE_NAMES: tuple[str, ...] = ("xi_re", "xi_im", "xi_rate_re", "xi_rate_im", "roll_angle", "roll_rate")
+NUISANCE_NAMES: tuple[str, ...] = (
+    "xi_re",
+    "xi_im",
+    "xi_rate_re",
+    "xi_rate_im",
+    "roll_angle",
+    "roll_rate",
+)
 NUISANCE_UNITS: tuple[str, ...] = ("rad", "rad", "rad/s", "rad/s", "rad", "rad/s")
 
 
@@ -185,7 +192,9 @@ def _predict_jac_all(problem, theta, nuisance):
 @eqx.filter_jit
 def predict_and_jacobian(
     problem: FitProblem, theta: Float[Array, " k"], nuisance: Float[Array, "F 6"]
-) -> tuple[Float[Array, "F C n"], Float[Array, "F C n k"], Float[Array, "F C n 6"], Int[Array, " F"]]:
+) -> tuple[
+    Float[Array, "F C n"], Float[Array, "F C n k"], Float[Array, "F C n 6"], Int[Array, " F"]
+]:
     """Predictions, their exact Jacobians (forward mode through the ODE solve) and codes.
 
     The Jacobian is block-sparse: flight f depends on `theta` and on its own
@@ -206,7 +215,15 @@ def predict_and_jacobian_batch(problem: FitProblem, theta, nuisance):
 
 def stack_configs(configs: Sequence[Configuration]) -> Configuration:
     """Stack per-flight configurations along a new leading axis (same structure needed)."""
-    leaves = [jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(complex if np.iscomplexobj(x) else float)), c) for c in configs]
+    leaves = [
+        jax.tree.map(
+            lambda x: jnp.asarray(
+                x, dtype=jnp.result_type(complex if np.iscomplexobj(x) else float)
+            ),
+            c,
+        )
+        for c in configs
+    ]
     try:
         return jax.tree.map(lambda *x: jnp.stack(x), *leaves)
     except (ValueError, TypeError) as e:

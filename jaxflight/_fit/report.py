@@ -142,7 +142,11 @@ class FitResult:
         )
         lines.append(
             f"standard errors: Cramér–Rao, (JᵀWJ)⁻¹ with sigmas {self.sigma_basis} "
-            + ("(from the data files / arguments)" if self.sigma_basis == "given" else "(from the residuals)")
+            + (
+                "(from the data files / arguments)"
+                if self.sigma_basis == "given"
+                else "(from the residuals)"
+            )
         )
         lines.append("")
         lines.append(f"{'coefficient':<12}{'estimate':>14}{'std error':>14}{'rel. SE':>10}")
@@ -154,10 +158,16 @@ class FitResult:
         lines.append("correlation:")
         lines.append(" " * 12 + "".join(f"{n:>10}" for n in self.names))
         for i, n in enumerate(self.names):
-            lines.append(f"{n:<12}" + "".join(f"{self.correlation[i, j]:>10.3f}" for j in range(len(self.names))))
+            lines.append(
+                f"{n:<12}"
+                + "".join(f"{self.correlation[i, j]:>10.3f}" for j in range(len(self.names)))
+            )
         lines.append("")
         lines.append(f"Jacobian condition number (unit-norm columns): {self.condition_number:.3g}")
-        lines.append("sigma used: " + ", ".join(f"{c} {v:.3g} {CHANNEL_UNITS[c]}" for c, v in self.sigma.items()))
+        lines.append(
+            "sigma used: "
+            + ", ".join(f"{c} {v:.3g} {CHANNEL_UNITS[c]}" for c, v in self.sigma.items())
+        )
         lines.append("")
         chans = list(self.rms_channel)
         lines.append("residual RMS / Theil inequality coefficient:")
@@ -170,7 +180,12 @@ class FitResult:
                 else:
                     row += f"{'-':>24}"
             lines.append(row)
-        lines.append(f"{'all':<10}" + "".join(f"{self.rms_channel[c]:>14.3g} / {self.theil_channel[c]:<7.3f}" for c in chans))
+        lines.append(
+            f"{'all':<10}"
+            + "".join(
+                f"{self.rms_channel[c]:>14.3g} / {self.theil_channel[c]:<7.3f}" for c in chans
+            )
+        )
         if self.warnings:
             lines.append("")
             lines.append("WARNINGS:")

@@ -152,8 +152,15 @@ def synthesize(
     # A loop over flights rather than a vmap: one (cheaper) compilation, no lockstep.
     sols = [
         simulate(
-            model, case.config, ini, duration=duration, ts=ts, rtol=rtol, atol=atol,
-            max_steps=case.run.max_steps, aoa_limit=case.run.aoa_limit,
+            model,
+            case.config,
+            ini,
+            duration=duration,
+            ts=ts,
+            rtol=rtol,
+            atol=atol,
+            max_steps=case.run.max_steps,
+            aoa_limit=case.run.aoa_limit,
         )
         for ini in initial
     ]
@@ -172,7 +179,22 @@ def synthesize(
         "roll_rate": np.asarray(sol.roll_rate),
     }
     rng = np.random.default_rng([int(seed if noise_seed is None else noise_seed), 1])
-    coeffs = {n: getattr(case.config.aero, n) for n in ("CNa", "Cma", "Cmq", "Cmad", "Cmpa", "CNgd2", "Cmgd2", "Cl0", "Clp", "Clgd4", "CD")}
+    coeffs = {
+        n: getattr(case.config.aero, n)
+        for n in (
+            "CNa",
+            "Cma",
+            "Cmq",
+            "Cmad",
+            "Cmpa",
+            "CNgd2",
+            "Cmgd2",
+            "Cl0",
+            "Clp",
+            "Clgd4",
+            "CD",
+        )
+    }
     out = []
     n = ts.size
     for i in range(len(initial)):
@@ -183,7 +205,9 @@ def synthesize(
             if k:
                 idx = np.sort(rng.choice(n, size=k, replace=False))
                 sign = rng.choice([-1.0, 1.0], size=k)
-                v[idx] += sign * rng.uniform(0.5, 1.0, size=k) * outlier_scale * max(noise[c], 1e-12)
+                v[idx] += (
+                    sign * rng.uniform(0.5, 1.0, size=k) * outlier_scale * max(noise[c], 1e-12)
+                )
                 rows_out[c] = idx
             values[c] = v
             if write_sigma and noise[c] > 0:
@@ -197,5 +221,7 @@ def synthesize(
             "outlier_rows": rows_out,
             "clean": {c: clean[c][i] for c in channels},
         }
-        out.append(FlightData(name=f"{i + 1}", time=ts.copy(), values=values, sigma=sigma, truth=truth))
+        out.append(
+            FlightData(name=f"{i + 1}", time=ts.copy(), values=values, sigma=sigma, truth=truth)
+        )
     return RangeData(flights=tuple(out), case=case, source="<synthetic>")

@@ -51,23 +51,63 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("case", help="case file (TOML): vehicle, flight condition, true coefficients")
     p.add_argument("--flights", type=int, default=8, help="number of flights (default 8)")
-    p.add_argument("--duration", type=float, default=3.0, help="observed time per flight, s (default 3)")
-    p.add_argument("--stations", type=_stations, default=(151, None),
-                   help="station count (e.g. 151) or spacing in seconds (e.g. 0.02s); default 151")
-    p.add_argument("--noise", type=_noise, default=None,
-                   help="noise sigma in degrees: YAW[,ROLL] (α and β, roll angle) or "
-                        "alpha=..,beta=..,roll_angle=..,roll_rate=.. (roll_rate in deg/s); "
-                        "default 0.1,0.5")
-    p.add_argument("--channels", type=channel_list, default=("alpha", "beta", "roll_angle"),
-                   help="recorded channels (default alpha,beta,roll_angle)")
+    p.add_argument(
+        "--duration", type=float, default=3.0, help="observed time per flight, s (default 3)"
+    )
+    p.add_argument(
+        "--stations",
+        type=_stations,
+        default=(151, None),
+        help="station count (e.g. 151) or spacing in seconds (e.g. 0.02s); default 151",
+    )
+    p.add_argument(
+        "--noise",
+        type=_noise,
+        default=None,
+        help="noise sigma in degrees: YAW[,ROLL] (α and β, roll angle) or "
+        "alpha=..,beta=..,roll_angle=..,roll_rate=.. (roll_rate in deg/s); "
+        "default 0.1,0.5",
+    )
+    p.add_argument(
+        "--channels",
+        type=channel_list,
+        default=("alpha", "beta", "roll_angle"),
+        help="recorded channels (default alpha,beta,roll_angle)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the initial conditions and noise")
-    p.add_argument("--noise-seed", type=int, default=None, help="separate noise seed (default --seed)")
-    p.add_argument("--k1", type=value_range, default=(0.10, 0.25), help="nutation amplitude range, rad (default 0.1:0.25)")
-    p.add_argument("--k2", type=value_range, default=(0.0, 0.05), help="precession amplitude range, rad (default 0:0.05)")
-    p.add_argument("--roll-rate", type=value_range, default=(0.0, 4.0), help="initial roll-rate range, rad/s (default 0:4, below resonance)")
-    p.add_argument("--outliers", type=float, default=0.0, help="fraction of gross errors per channel (default 0)")
-    p.add_argument("--outlier-scale", type=float, default=30.0, help="outlier size in sigmas (default 30)")
-    p.add_argument("--model", default=None, choices=tuple(MODELS), help="generating model (default the case's)")
+    p.add_argument(
+        "--noise-seed", type=int, default=None, help="separate noise seed (default --seed)"
+    )
+    p.add_argument(
+        "--k1",
+        type=value_range,
+        default=(0.10, 0.25),
+        help="nutation amplitude range, rad (default 0.1:0.25)",
+    )
+    p.add_argument(
+        "--k2",
+        type=value_range,
+        default=(0.0, 0.05),
+        help="precession amplitude range, rad (default 0:0.05)",
+    )
+    p.add_argument(
+        "--roll-rate",
+        type=value_range,
+        default=(0.0, 4.0),
+        help="initial roll-rate range, rad/s (default 0:4, below resonance)",
+    )
+    p.add_argument(
+        "--outliers",
+        type=float,
+        default=0.0,
+        help="fraction of gross errors per channel (default 0)",
+    )
+    p.add_argument(
+        "--outlier-scale", type=float, default=30.0, help="outlier size in sigmas (default 30)"
+    )
+    p.add_argument(
+        "--model", default=None, choices=tuple(MODELS), help="generating model (default the case's)"
+    )
     p.add_argument("--no-sigma", action="store_true", help="do not write sigma_<channel> columns")
     p.add_argument("--out", required=True, help="output file, .csv or .nc")
     return p
@@ -105,5 +145,7 @@ def run(args) -> int:
         print(f"jaxflight synth: error: {e}", file=sys.stderr)
         return 2
     n = sum(f.time.size for f in data.flights)
-    print(f"wrote {len(data.flights)} flights, {n} stations, channels {', '.join(data.channels)} to {args.out}")
+    print(
+        f"wrote {len(data.flights)} flights, {n} stations, channels {', '.join(data.channels)} to {args.out}"
+    )
     return 0

@@ -1,0 +1,295 @@
+"""The batched ensemble engine (`run_chunk`) against `simulate`, sample by sample.
+
+Physics checks: every model agrees with the adaptive reference; per-sample parameters are
+each sample's own; a diverging or NaN sample is flagged and cannot disturb the others; no
+recompilation across chunks; pathwise gradients match finite differences; lock-in is
+detected exactly at the resonance p = ω₁.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxflight as jf
+from jaxflight._ensemble import engine
+
+CL0_RESONANCE = 0.035790026500458545  # p_ss = 3 ω₁ for the Table 1 missile (C_ℓp = −2)
+
+
+def _resonance_config(case, cl0=CL0_RESONANCE):
+    cfg = case.config
+    return eqx.tree_at(lambda c: c.aero, cfg, cfg.aero.replace(Cl0=cl0))
+
+
+def _samples(n, seed=0, k1_max=0.25, roll_rate=0.0):
+    rng = np.random.default_rng(seed)
+    return dict(
+        k1=rng.uniform(0.02, k1_max, n),
+        k2=rng.uniform(0.0, 0.05, n),
+        theta1=rng.uniform(0, 2 * np.pi, n),
+        theta2=rng.uniform(0, 2 * np.pi, n),
+        roll_angle=rng.uniform(0, 2 * np.pi, n),
+        roll_rate=np.full(n, roll_rate),
+    )
+
+
+def _resolve(params, s):
+    init = jf.ModalInitialState(**{k: jnp.asarray(v) for k, v in s.items()})
+    xi0, dxi0, phi0, pbar0 = init.resolve(params)
+    n = len(s["k1"])
+    return xi0, dxi0, phi0, pbar0 + jnp.zeros(n)
+
+
+def _reference(model, params, s, i, duration):
+    init = jf.ModalInitialState(**{k: float(v[i]) for k, v in s.items()})
+    return jf.simulate(
+        model,
+        params,
+        init,
+        duration=duration,
+        ts=jnp.array([0.0, duration]),
+        rtol=1e-11,
+        atol=1e-13,
+        solver=diffrax.Dopri8(),
+    )
+
+
+MODELS = {
+    "coupled": (jf.CoupledYawRoll(), 0.0),
+    "prescribed_roll": (jf.PrescribedRoll(), 12.0),
+    "prescribed_roll_spin": (jf.PrescribedRoll(spin=lambda t: 6.0 + 3.0 * t), 0.0),
+    "induced_roll": (jf.InducedRoll(), 2.0),
+    "linear": (jf.LinearTricyclic(), 12.0),
+}
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_matches_simulate_every_model(name, table1_case):
+    model, roll_rate = MODELS[name]
+    params = _resonance_config(table1_case).nondimensional()
+    duration = 4.0
+    s = _samples(3, seed=1, roll_rate=roll_rate)
+    out = engine.run_chunk(
+        model, params, *_resolve(params, s), engine.EnsembleSettings(duration=duration)
+    )
+    assert np.all(np.asarray(out.result) == jf.RESULTS.successful)
+    for i in range(3):
+        ref = _reference(model, params, s, i, duration)
+        assert int(ref.result) == jf.RESULTS.successful
+        np.testing.assert_allclose(out.final_xi[i], ref.xi[-1], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(out.final_roll_rate[i], ref.roll_rate[-1], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(out.final_state[i], ref.state[-1], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(out.stop_time[i], duration, rtol=1e-12)
+
+
+def test_resonance_passage_accuracy_and_max_aoa(table1_case):
+    """Default settings meet the benchmark target on the resonance passage (8 s, 4 samples),
+    and the dense maximum of |ξ| matches a finely sampled reference."""
+    params = _resonance_config(table1_case).nondimensional()
+    duration = 8.0
+    s = _samples(4, seed=2)
+    out = engine.run_chunk(
+        jf.CoupledYawRoll(),
+        params,
+        *_resolve(params, s),
+        engine.EnsembleSettings(duration=duration),
+    )
+    for i in range(4):
+        init = jf.ModalInitialState(**{k: float(v[i]) for k, v in s.items()})
+        ref = jf.simulate(
+            jf.CoupledYawRoll(),
+            params,
+            init,
+            duration=duration,
+            ts=jnp.linspace(0.0, duration, 40001),
+            rtol=1e-11,
+            atol=1e-13,
+        )
+        assert abs(out.final_xi[i] - ref.xi[-1]) < 1e-6
+        assert abs(out.final_roll_rate[i] / ref.roll_rate[-1] - 1) < 1e-6
+        assert abs(out.max_total_aoa[i] - np.max(np.abs(ref.xi))) < 3e-4
+
+
+def test_per_sample_parameters(table1_case):
+    """A leaf of shape (N,) gives each sample its own parameter: the batch equals N runs."""
+    cfgs = [_resonance_config(table1_case, c) for c in (0.02, CL0_RESONANCE, 0.06)]
+    plist = [c.nondimensional() for c in cfgs]
+    base = plist[0]
+    params = eqx.tree_at(lambda p: p.Cl0, base, jnp.stack([p.Cl0 for p in plist]))
+    s = _samples(3, seed=3)
+    settings = engine.EnsembleSettings(duration=3.0)
+    batch = engine.run_chunk(jf.CoupledYawRoll(), params, *_resolve(params, s), settings)
+    for i in range(3):
+        si = {k: v[i : i + 1] for k, v in s.items()}
+        one = engine.run_chunk(jf.CoupledYawRoll(), plist[i], *_resolve(plist[i], si), settings)
+        np.testing.assert_allclose(batch.final_state[i], one.final_state[0], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batch.max_total_aoa[i], one.max_total_aoa[0], rtol=1e-12)
+    # Different roll drives give different final roll rates (the leaf really is per sample).
+    assert len(set(np.round(np.asarray(batch.final_roll_rate), 3))) == 3
+
+
+def test_vmap_over_chunks_equals_loop(table1_case):
+    params = _resonance_config(table1_case).nondimensional()
+    settings = engine.EnsembleSettings(duration=1.0)
+    inits = [_resolve(params, _samples(2, seed=k)) for k in (4, 5)]
+    stacked = jax.tree.map(lambda *a: jnp.stack(a), *inits)
+    vm = jax.vmap(lambda a, b, c, d: engine.run_chunk(jf.CoupledYawRoll(), params, a, b, c, d, settings))(
+        *stacked
+    )
+    for k, init in enumerate(inits):
+        loop = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings)
+        np.testing.assert_allclose(vm.final_state[k], loop.final_state, rtol=1e-12, atol=1e-14)
+
+
+def test_diverged_and_nan_samples_are_isolated(table1_case):
+    params = _resonance_config(table1_case).nondimensional()
+    settings = engine.EnsembleSettings(duration=6.0, aoa_limit=0.5)
+    s = _samples(4, seed=6)
+    xi0, dxi0, phi0, pbar0 = _resolve(params, s)
+    clean = engine.run_chunk(jf.CoupledYawRoll(), params, xi0, dxi0, phi0, pbar0, settings)
+    assert np.all(np.asarray(clean.result) == jf.RESULTS.successful)
+    # Sample 4 starts near the limit with a large nutation: it diverges. Sample 5 is NaN.
+    # Sample 6 has a NaN parameter (per-sample C_mα), which makes its state NaN.
+    big = jf.ModalInitialState(k1=0.45, k2=0.04).resolve(params)
+    xi_b = jnp.concatenate([xi0, jnp.array([big[0], jnp.nan + 0j, xi0[0]])])
+    dxi_b = jnp.concatenate([dxi0, jnp.array([big[1], 0j, dxi0[0]])])
+    phi_b = jnp.concatenate([phi0, jnp.zeros(3)])
+    pbar_b = jnp.concatenate([pbar0, jnp.zeros(3)])
+    cma = jnp.concatenate([jnp.full(6, params.Cma), jnp.array([jnp.nan])])
+    bad_params = eqx.tree_at(lambda p: p.Cma, params, cma)
+    out = engine.run_chunk(jf.CoupledYawRoll(), bad_params, xi_b, dxi_b, phi_b, pbar_b, settings)
+    res = np.asarray(out.result)
+    assert res[4] == jf.RESULTS.diverged
+    assert res[5] == jf.RESULTS.nonfinite and res[6] == jf.RESULTS.nonfinite
+    # Same to rounding (XLA may vectorise a different batch length differently).
+    np.testing.assert_allclose(out.final_state[:4], clean.final_state, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(out.max_total_aoa[:4], clean.max_total_aoa, rtol=1e-13)
+    # The diverged sample is frozen just past the limit, with a finite state and stop time.
+    assert 0.5 < abs(complex(out.final_xi[4])) < 0.7
+    assert 0.0 < float(out.stop_time[4]) < 6.0
+    assert np.all(np.isfinite(np.asarray(out.final_state[4])))
+    # Agrees with simulate's event (stop time to within one engine step).
+    ref = jf.simulate(
+        jf.CoupledYawRoll(),
+        params,
+        jf.ModalInitialState(k1=0.45, k2=0.04),
+        duration=6.0,
+        ts=jnp.array([0.0, 6.0]),
+        aoa_limit=0.5,
+    )
+    assert int(ref.result) == jf.RESULTS.diverged
+    assert abs(float(out.stop_time[4]) - float(ref.stop_time)) <= settings.step + 1e-9
+    assert not np.any(np.asarray(out.lock_in[4:]))
+
+
+def test_no_recompilation_across_chunks(table1_case):
+    params = _resonance_config(table1_case).nondimensional()
+    settings = engine.EnsembleSettings(duration=0.5)
+    run = engine.run_chunk
+    run(jf.CoupledYawRoll(), params, *_resolve(params, _samples(5, seed=10)), settings)
+    before = engine.trace_count()
+    for seed in (11, 12, 13):
+        p = eqx.tree_at(lambda q: q.Cl0, params, params.Cl0 * (1 + 0.01 * seed))
+        out = run(jf.CoupledYawRoll(), p, *_resolve(p, _samples(5, seed=seed)), settings)
+        out.final_xi.block_until_ready()
+    assert engine.trace_count() == before
+
+
+@pytest.mark.parametrize("mode", ["reverse", "forward"])
+def test_gradient_of_mean_max_aoa_matches_finite_differences(mode, table1_case):
+    """d mean(max α_T)/d C_ℓ0 (SI coefficient, through `nondimensional()`)."""
+    s = _samples(4, seed=20)
+    settings = engine.EnsembleSettings(duration=4.0)
+
+    def stat(cl0):
+        cfg = table1_case.config
+        cfg = eqx.tree_at(lambda c: c.aero, cfg, cfg.aero.replace(Cl0=cl0))
+        params = cfg.nondimensional()
+        out = engine.run_chunk(jf.CoupledYawRoll(), params, *_resolve(params, s), settings)
+        return jnp.mean(out.max_total_aoa) + jnp.mean(out.final_roll_rate) * 1e-3
+
+    x = jnp.asarray(CL0_RESONANCE)
+    if mode == "reverse":
+        g = jax.grad(stat)(x)
+    else:
+        g = jax.jvp(stat, (x,), (jnp.ones_like(x),))[1]
+    eps = 1e-6
+    fd = (stat(x + eps) - stat(x - eps)) / (2 * eps)
+    assert abs(float(fd)) > 1e-3
+    np.testing.assert_allclose(float(g), float(fd), rtol=1e-4)
+
+
+def test_lock_in_at_resonance_only(table1_case):
+    """With the spin held at p = ω₁(p) the sample is locked in; at p = 3ω₁ it is not."""
+    params = _resonance_config(table1_case).nondimensional()
+    w02 = params.kt2 * params.Cma * (params.speed / params.diameter) ** 2
+    p_res = float(jnp.sqrt(-w02 / (1 - params.inertia_ratio)))
+    p_3 = float(jnp.sqrt(-9 * w02 / (1 - 3 * params.inertia_ratio)))
+    rates = np.array([p_res, p_3])
+    s = _samples(2, seed=30, k1_max=0.05)
+    s["roll_rate"] = rates
+    settings = engine.EnsembleSettings(duration=8.0, lock_in_window=4.0)
+    out = engine.run_chunk(jf.PrescribedRoll(), params, *_resolve(params, s), settings)
+    w1 = params.epicyclic_rates(params.pbar_of(jnp.asarray(rates)))[0] * params.speed / params.diameter
+    np.testing.assert_allclose(np.asarray(w1) * [1, 3], rates, rtol=1e-10)
+    assert np.asarray(out.lock_in).tolist() == [True, False]
+
+
+def test_history(table1_case):
+    params = _resonance_config(table1_case).nondimensional()
+    settings = engine.EnsembleSettings(duration=2.0, history_every=5)
+    xi0, dxi0, phi0, pbar0 = _resolve(params, _samples(2, seed=40))
+    out = engine.run_chunk(jf.CoupledYawRoll(), params, xi0, dxi0, phi0, pbar0, settings)
+    n_hist = settings.num_segments + 1
+    assert out.history_xi.shape == out.history_time.shape == (2, n_hist)
+    np.testing.assert_allclose(out.history_time[:, 0], 0.0)
+    np.testing.assert_allclose(out.history_time[:, -1], 2.0, rtol=1e-12)
+    np.testing.assert_allclose(out.history_xi[:, 0], xi0)
+    np.testing.assert_allclose(out.history_xi[:, -1], out.final_xi)
+    np.testing.assert_allclose(out.history_roll_rate[:, -1], out.final_roll_rate)
+    assert np.all(np.abs(out.history_xi) <= out.max_total_aoa[:, None] + 1e-12)
+
+
+def test_float32_close_to_float64(table1_case):
+    params = _resonance_config(table1_case).nondimensional()
+    s = _samples(8, seed=50)
+    init = _resolve(params, s)
+    o64 = engine.run_chunk(jf.CoupledYawRoll(), params, *init, engine.EnsembleSettings(duration=20.0))
+    o32 = engine.run_chunk(
+        jf.CoupledYawRoll(), params, *init, engine.EnsembleSettings(duration=20.0, dtype="float32")
+    )
+    assert o32.final_xi.dtype == jnp.complex64
+    ok = np.asarray(o64.result) == 0
+    assert np.all(np.asarray(o32.result) == np.asarray(o64.result))
+    np.testing.assert_allclose(o32.max_total_aoa, o64.max_total_aoa, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(
+        np.asarray(o32.final_roll_rate)[ok], np.asarray(o64.final_roll_rate)[ok], rtol=1e-4
+    )
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(duration=-1.0), "duration"),
+        (dict(duration=1.0, method="euler"), "method"),
+        (dict(duration=1.0, dt=0.0), "dt"),
+        (dict(duration=1.0, dtype="float16"), "dtype"),
+        (dict(duration=1.0, history_every=0), "history_every"),
+    ],
+)
+def test_settings_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        engine.EnsembleSettings(**kwargs)
+
+
+def test_bad_shapes_raise(table1_case):
+    params = table1_case.config.nondimensional()
+    settings = engine.EnsembleSettings(duration=1.0)
+    with pytest.raises(ValueError, match="pbar0"):
+        engine.run_chunk(jf.CoupledYawRoll(), params, jnp.zeros(3) + 0j, jnp.zeros(3) + 0j, jnp.zeros(3), jnp.zeros(2), settings)
+    bad = eqx.tree_at(lambda p: p.Cl0, params, jnp.zeros(5))
+    with pytest.raises(ValueError, match="Cl0"):
+        engine.run_chunk(jf.CoupledYawRoll(), bad, jnp.zeros(3) + 0j, jnp.zeros(3) + 0j, jnp.zeros(3), jnp.zeros(3), settings)
