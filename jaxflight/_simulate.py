@@ -117,8 +117,10 @@ def simulate(
     - `max_steps`: solver step budget; exceeded → result `max_steps_reached`.
     - `aoa_limit`: total angle of attack (rad) beyond which the cubic aerodynamics are
       meaningless; the run stops with result `diverged` (default 1.0 rad).
-    - `adjoint`: diffrax adjoint for reverse-mode gradients (default
-      `RecursiveCheckpointAdjoint`).
+    - `adjoint`: diffrax adjoint (default `RecursiveCheckpointAdjoint`, reverse mode).
+      For forward mode (`jax.jvp`, `jax.jacfwd`, e.g. Jacobians with few parameters and
+      many outputs) pass `diffrax.ForwardMode()`: the default's `custom_vjp` cannot be
+      forward-differentiated.
     - `step_size`: if given, fixed steps of this many seconds (converted to calibers at
       the initial speed) instead of adaptive stepping; `rtol`/`atol` are then unused.
 
