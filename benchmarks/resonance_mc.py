@@ -85,15 +85,28 @@ def resolve(params, s):
 # state (ξ, μ, z) complex and (φ, p̄) real.
 # --------------------------------------------------------------------------------------
 def param_vector(p):
-    names = ("CNa CD Cma Cmq Cmad Cmpa CNgd2 Cmgd2 Cl0 Clp Clgd4 kt2 ka2 inertia_ratio "
-             "trim_re trim_im path_rate").split()
+    names = (
+        "CNa CD Cma Cmq Cmad Cmpa CNgd2 Cmgd2 Cl0 Clp Clgd4 kt2 ka2 inertia_ratio "
+        "trim_re trim_im path_rate"
+    ).split()
     return np.array([float(getattr(p, k)) for k in names])
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
 def nb_rhs(xi, mu, z, pb, P):
     CNa, CD, Cma, Cmq, Cmad, Cmpa, CNgd2, Cmgd2, Cl0, Clp, Clgd4 = (
-        P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8], P[9], P[10])
+        P[0],
+        P[1],
+        P[2],
+        P[3],
+        P[4],
+        P[5],
+        P[6],
+        P[7],
+        P[8],
+        P[9],
+        P[10],
+    )
     kt2, ka2, ir, trim, path = P[11], P[12], P[13], P[14] + 1j * P[15], P[16]
     z2 = z * z
     z4 = z2 * z2
@@ -147,15 +160,19 @@ def nb_fixed(xi0, mu0, phi0, pb0, P, A, B, C, h, nsteps, lim2, m):
                 nz += w * kc[q, 2]
                 nf += w * kr[q, 0]
                 npb += w * kr[q, 1]
-            nz = nz * (1.5 - 0.5 * (nz.real ** 2 + nz.imag ** 2))
+            nz = nz * (1.5 - 0.5 * (nz.real**2 + nz.imag**2))
             a, b_, c_, d_, e_ = nb_rhs(nx, nm, nz, npb, P)
             d0 = h * kc[0, 0]
             d1 = h * a
             a2 = (nx * nx.conjugate()).real
             for q in range(1, m):
                 t = q / m
-                xq = ((2 * t**3 - 3 * t**2 + 1) * xi + (t**3 - 2 * t**2 + t) * d0
-                      + (-2 * t**3 + 3 * t**2) * nx + (t**3 - t**2) * d1)
+                xq = (
+                    (2 * t**3 - 3 * t**2 + 1) * xi
+                    + (t**3 - 2 * t**2 + t) * d0
+                    + (-2 * t**3 + 3 * t**2) * nx
+                    + (t**3 - t**2) * d1
+                )
                 a2 = max(a2, (xq * xq.conjugate()).real)
             xi, mu, z, phi, pb = nx, nm, nz, nf, npb
             kc[0, 0], kc[0, 1], kc[0, 2], kr[0, 0], kr[0, 1] = a, b_, c_, d_, e_
@@ -167,7 +184,6 @@ def nb_fixed(xi0, mu0, phi0, pb0, P, A, B, C, h, nsteps, lim2, m):
     return out_xi, out_pb, out_max, out_res
 
 
-_DP_A = np.array(TABLEAUS["dopri5"].a[1:] and [list(r) + [0.0] * (6 - len(r)) for r in TABLEAUS["dopri5"].a] + [[35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]])
 _DP_C = np.array(list(TABLEAUS["dopri5"].c) + [1.0])
 _DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
 _DP_E = np.array([71 / 57600, 0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
@@ -191,7 +207,9 @@ def nb_adaptive(xi0, mu0, phi0, pb0, P, A, B, E, s1, rtol, atol, lim2, maxsteps)
         s, h = 0.0, 10.0
 
         def f(yy, kk, i):
-            a, b_, c_, d_, e_ = nb_rhs(yy[0] + 1j * yy[1], yy[2] + 1j * yy[3], yy[4] + 1j * yy[5], yy[6], P)
+            a, b_, c_, d_, e_ = nb_rhs(
+                yy[0] + 1j * yy[1], yy[2] + 1j * yy[3], yy[4] + 1j * yy[5], yy[6], P
+            )
             kk[i, 0], kk[i, 1], kk[i, 2], kk[i, 3] = a.real, a.imag, b_.real, b_.imag
             kk[i, 4], kk[i, 5], kk[i, 6] = c_.real, c_.imag, e_
             return d_
@@ -249,24 +267,35 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sample counts (< 2 min)")
     ap.add_argument("--chunks", type=int, default=None, help="engine chunks (default 10; quick 2)")
-    ap.add_argument("--chunk-size", type=int, default=None, help="samples per chunk (10,000; quick 2,000)")
-    ap.add_argument("--accuracy-samples", type=int, default=None, help="reference samples (200; quick 24)")
-    ap.add_argument("--scipy-samples", type=int, default=None, help="scipy loop samples (100; quick 4)")
+    ap.add_argument(
+        "--chunk-size", type=int, default=None, help="samples per chunk (10,000; quick 2,000)"
+    )
+    ap.add_argument(
+        "--accuracy-samples", type=int, default=None, help="reference samples (200; quick 24)"
+    )
+    ap.add_argument(
+        "--scipy-samples", type=int, default=None, help="scipy loop samples (100; quick 4)"
+    )
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
     args = ap.parse_args()
     q = args.quick
     n_chunks = args.chunks or (2 if q else 10)
     chunk = args.chunk_size or (2000 if q else 10_000)
-    n_acc = args.accuracy_samples or (24 if q else 200)
+    n_acc = args.accuracy_samples or (16 if q else 200)
     n_scipy = args.scipy_samples or (4 if q else 100)
-    n_vmap = 16 if q else 200
+    n_vmap = 8 if q else 200
     n_numba = 2000 if q else 10_000
     t_start = time.time()
     load0 = os.getloadavg()
-    rec = dict(date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-               machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
-               python=sys.version.split()[0], jax=jax.__version__, numba=numba.__version__,
-               load_before=load0, quick=q)
+    rec = dict(
+        date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        python=sys.version.split()[0],
+        jax=jax.__version__,
+        numba=numba.__version__,
+        load_before=load0,
+        quick=q,
+    )
 
     # ---------------- dgemm peak ----------------
     a = np.random.default_rng(0).standard_normal((2000, 2000))
@@ -285,16 +314,32 @@ def main():
     rec["Cl0"], rec["p_ss"] = cl0, p_ss
     settings = engine.EnsembleSettings(duration=DURATION)
     s1 = float(params.arclength_of(DURATION))
-    rec["engine"] = dict(method=settings.method, dt=settings.step, steps=settings.num_steps,
-                         tile=settings.tile, aoa_substeps=settings.aoa_substeps)
+    rec["engine"] = dict(
+        method=settings.method,
+        dt=settings.step,
+        steps=settings.num_steps,
+        tile=settings.tile,
+        aoa_substeps=settings.aoa_substeps,
+    )
 
     # ---------------- reference ----------------
     acc = draw(n_acc, seed=123)
-    sim = eqx.filter_jit(lambda i: jf.simulate(
-        jf.CoupledYawRoll(), params, i, duration=DURATION, ts=jnp.array([0.0, DURATION]),
-        rtol=1e-11, atol=1e-13, solver=diffrax.Dopri8()))
+    sim = eqx.filter_jit(
+        lambda i: jf.simulate(
+            jf.CoupledYawRoll(),
+            params,
+            i,
+            duration=DURATION,
+            ts=jnp.array([0.0, DURATION]),
+            rtol=1e-11,
+            atol=1e-13,
+            solver=diffrax.Dopri8(),
+        )
+    )
     t = time.time()
-    ref = [sim(jf.ModalInitialState(**{k: float(v[i]) for k, v in acc.items()})) for i in range(n_acc)]
+    ref = [
+        sim(jf.ModalInitialState(**{k: float(v[i]) for k, v in acc.items()})) for i in range(n_acc)
+    ]
     rec["reference_s"] = time.time() - t
     rxi = np.array([complex(r.xi[-1]) for r in ref])
     rp = np.array([float(r.roll_rate[-1]) for r in ref])
@@ -306,10 +351,15 @@ def main():
         ok = (np.asarray(res) == 0) & (rres == 0)
         ex = np.abs(np.asarray(xi) - rxi)[ok]
         ep = np.abs(np.asarray(p) / rp - 1)[ok]
-        return dict(n_compared=int(ok.sum()), n_diverged=int((np.asarray(res) == 1).sum()),
-                    result_mismatch=int((np.asarray(res) != rres).sum()),
-                    xi_median=float(np.median(ex)), xi_p95=float(np.percentile(ex, 95)),
-                    roll_median=float(np.median(ep)), roll_p95=float(np.percentile(ep, 95)))
+        return dict(
+            n_compared=int(ok.sum()),
+            n_diverged=int((np.asarray(res) == 1).sum()),
+            result_mismatch=int((np.asarray(res) != rres).sum()),
+            xi_median=float(np.median(ex)),
+            xi_p95=float(np.percentile(ex, 95)),
+            roll_median=float(np.median(ep)),
+            roll_p95=float(np.percentile(ep, 95)),
+        )
 
     rec["reference_diverged"] = int((rres == 1).sum())
     methods = {}
@@ -336,22 +386,41 @@ def main():
     cpu = time.process_time() - c_all
     steady = float(np.median(per_chunk[1:])) if n_chunks > 1 else per_chunk[0]
     methods["jaxflight"].update(
-        samples=n_chunks * chunk, chunk=chunk, wall_total_s=wall, cpu_total_s=cpu,
-        compile_s=max(per_chunk[0] - steady, 0.0), recompilations=engine.trace_count() - traces0 - 1,
-        traj_per_s=chunk / steady, peak_rss_increase_mb=rss_mb() - rss0,
+        samples=n_chunks * chunk,
+        chunk=chunk,
+        wall_total_s=wall,
+        cpu_total_s=cpu,
+        compile_s=max(per_chunk[0] - steady, 0.0),
+        recompilations=engine.trace_count() - traces0 - 1,
+        traj_per_s=chunk / steady,
+        peak_rss_increase_mb=rss_mb() - rss0,
         bytes_per_sample_model=engine.bytes_per_sample(jf.CoupledYawRoll(), settings),
-        lock_in=lock, diverged=div)
+        lock_in=lock,
+        diverged=div,
+    )
     # FLOP count of one step, from XLA's cost analysis of a single DOP853 step on N samples.
     from jaxflight._ensemble._integrators import rk_step_fsal
     from jaxflight._ensemble.engine_forms import form_of
+
     form = form_of(jf.CoupledYawRoll())
     ys, const = form.init(params, xi0, dxi0, phi0, pbar0)
     kk = form.rhs(0.0, ys, (params, const))
-    fl = jax.jit(lambda y, k: rk_step_fsal(TABLEAUS["dop853"], form.rhs, 0.0, y, k, 1.0, (params, const), unroll=True)).lower(ys, kk).compile().cost_analysis()
+    fl = (
+        jax.jit(
+            lambda y, k: rk_step_fsal(
+                TABLEAUS["dop853"], form.rhs, 0.0, y, k, 1.0, (params, const), unroll=True
+            )
+        )
+        .lower(ys, kk)
+        .compile()
+        .cost_analysis()
+    )
     fl = fl[0] if isinstance(fl, list) else fl
     flops_step = float(fl.get("flops", float("nan"))) / n_acc
     methods["jaxflight"]["flops_per_sample"] = flops_step * settings.num_steps
-    methods["jaxflight"]["gflops"] = flops_step * settings.num_steps * methods["jaxflight"]["traj_per_s"] / 1e9
+    methods["jaxflight"]["gflops"] = (
+        flops_step * settings.num_steps * methods["jaxflight"]["traj_per_s"] / 1e9
+    )
 
     # ---------------- numba, same method ----------------
     tab = TABLEAUS["dop853"]
@@ -374,16 +443,17 @@ def main():
     t = time.time()
     nb_fixed(xb, mb, fb, pb, *args_f)
     dt_nb = time.time() - t
-    methods["numba_fixed_dop853"] = dict(errors=e, samples=n_numba, traj_per_s=n_numba / dt_nb,
-                                        compile_s=comp)
+    methods["numba_fixed_dop853"] = dict(
+        errors=e, samples=n_numba, traj_per_s=n_numba / dt_nb, compile_s=comp
+    )
 
     # ---------------- numba adaptive DP5 ----------------
     DA = np.zeros((7, 7))
     for i, row in enumerate(TABLEAUS["dopri5"].a):
         DA[i, : len(row)] = row
     DA[6, :6] = _DP_B[:6]
-    rtol_a = 1e-10
-    args_a = (P, DA, _DP_B, _DP_E, s1, rtol_a, 1e-12, settings.aoa_limit**2, 10_000_000)
+    rtol_a = 1e-8  # loosest power of ten meeting the accuracy target
+    args_a = (P, DA, _DP_B, _DP_E, s1, rtol_a, 1e-10, settings.aoa_limit**2, 10_000_000)
     t = time.time()
     r = nb_adaptive(np.asarray(xi0), mu0, np.asarray(phi0), np.asarray(pbar0), *args_a)
     comp = time.time() - t
@@ -393,9 +463,14 @@ def main():
     t = time.time()
     ra = nb_adaptive(xb[:n_ad], mb[:n_ad], fb[:n_ad], pb[:n_ad], *args_a)
     dt_ad = time.time() - t
-    methods["numba_adaptive_dopri5"] = dict(errors=e, samples=n_ad, traj_per_s=n_ad / dt_ad,
-                                           compile_s=comp, rtol=rtol_a,
-                                           mean_steps=float(np.mean(ra[3])))
+    methods["numba_adaptive_dopri5"] = dict(
+        errors=e,
+        samples=n_ad,
+        traj_per_s=n_ad / dt_ad,
+        compile_s=comp,
+        rtol=rtol_a,
+        mean_steps=float(np.mean(ra[3])),
+    )
 
     # ---------------- scipy solve_ivp loop ----------------
     @numba.njit(cache=True)
@@ -405,14 +480,19 @@ def main():
 
     def ev(s, y, P):
         return y[0] ** 2 + y[1] ** 2 - settings.aoa_limit**2
+
     ev.terminal = True
     f_sc(0.0, np.zeros(6), P)
-    rtol_s = 1e-11
+    rtol_s = 1e-8
     xs, ps, rs = [], [], []
     t = time.time()
     for i in range(min(n_scipy, n_acc)):
-        y0 = np.array([xi0[i].real, xi0[i].imag, mu0[i].real, mu0[i].imag, float(phi0[i]), float(pbar0[i])])
-        sol = scipy.integrate.solve_ivp(f_sc, (0, s1), y0, method="DOP853", rtol=rtol_s, atol=1e-13, args=(P,), events=ev)
+        y0 = np.array(
+            [xi0[i].real, xi0[i].imag, mu0[i].real, mu0[i].imag, float(phi0[i]), float(pbar0[i])]
+        )
+        sol = scipy.integrate.solve_ivp(
+            f_sc, (0, s1), y0, method="DOP853", rtol=rtol_s, atol=1e-10, args=(P,), events=ev
+        )
         xs.append(sol.y[0, -1] + 1j * sol.y[1, -1])
         ps.append(sol.y[5, -1] * float(params.speed / params.diameter))
         rs.append(1 if sol.status == 1 else 0)
@@ -422,18 +502,31 @@ def main():
     rxi, rp, rres = rxi[:m], rp[:m], rres[:m]
     e = errors(np.array(xs), np.array(ps), np.array(rs))
     rxi, rp, rres = sub["rxi"], sub["rp"], sub["rres"]
-    methods["scipy_solve_ivp_loop"] = dict(errors=e, samples=m, traj_per_s=m / dt_sc, rtol=rtol_s,
-                                          note="DOP853, numba RHS with exp(iφ); timed on these samples, extrapolated")
+    methods["scipy_solve_ivp_loop"] = dict(
+        errors=e,
+        samples=m,
+        traj_per_s=m / dt_sc,
+        rtol=rtol_s,
+        note="DOP853, numba RHS with exp(iφ); timed on these samples, extrapolated",
+    )
 
     # ---------------- naive jit(vmap(diffeqsolve)) ----------------
-    rtol_v = 1e-10
+    rtol_v = 1e-8
 
     @eqx.filter_jit
     def vm(s):
         init = jf.ModalInitialState(**s, roll_rate=0.0)
-        return eqx.filter_vmap(lambda i: jf.simulate(
-            jf.CoupledYawRoll(), params, i, duration=DURATION, ts=jnp.array([0.0, DURATION]),
-            rtol=rtol_v, atol=1e-12))(init)
+        return eqx.filter_vmap(
+            lambda i: jf.simulate(
+                jf.CoupledYawRoll(),
+                params,
+                i,
+                duration=DURATION,
+                ts=jnp.array([0.0, DURATION]),
+                rtol=rtol_v,
+                atol=1e-10,
+            )
+        )(init)
 
     sv = {k: jnp.asarray(v[:n_vmap]) for k, v in acc.items()} if n_vmap <= n_acc else None
     sv = sv or {k: jnp.asarray(v) for k, v in draw(n_vmap, 9).items()}
@@ -445,7 +538,9 @@ def main():
     sol = vm(sv)
     sol.xi.block_until_ready()
     dt_v = time.time() - t
-    entry = dict(samples=n_vmap, traj_per_s=n_vmap / dt_v, compile_s=max(comp - dt_v, 0), rtol=rtol_v)
+    entry = dict(
+        samples=n_vmap, traj_per_s=n_vmap / dt_v, compile_s=max(comp - dt_v, 0), rtol=rtol_v
+    )
     if n_vmap <= n_acc:
         mm = n_vmap
         sub = (rxi, rp, rres)
@@ -471,32 +566,47 @@ def write(rec, out_dir):
     base = os.path.join(out_dir, f"resonance_mc_{day}{'_quick' if rec['quick'] else ''}")
     with open(base + ".json", "w") as f:
         json.dump(rec, f, indent=2)
-    lines = [f"# resonance-mc benchmark, {rec['date']}", "",
-             f"Machine: {rec['machine']}; load average before {tuple(round(x, 2) for x in rec['load_before'])}, "
-             f"after {tuple(round(x, 2) for x in rec['load_after'])} (shared machine: treat absolute "
-             f"rates as ±30 % or worse; ratios are from the same run). jax {rec['jax']}, numba {rec['numba']}.",
-             f"dgemm (numpy, 2000²): {rec['dgemm_gflops']:.1f} GFLOP/s. C_ℓ0 = {rec['Cl0']:.6f} "
-             f"(p_ss = 3ω₁ = {rec['p_ss']:.3f} rad/s). Engine: {rec['engine']}.",
-             f"Reference: Dopri8 rtol 1e-11 ({rec['reference_diverged']} of the accuracy samples diverge, "
-             "excluded from errors).", "",
-             "| method | traj/s | jaxflight speed-up | compile s | ξ err median / p95 (rad) | roll-rate rel err median / p95 | compared / diverged / mismatched |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        f"# resonance-mc benchmark, {rec['date']}",
+        "",
+        f"Machine: {rec['machine']}; load average before {tuple(round(x, 2) for x in rec['load_before'])}, "
+        f"after {tuple(round(x, 2) for x in rec['load_after'])} (shared machine: treat absolute "
+        f"rates as ±30 % or worse; ratios are from the same run). jax {rec['jax']}, numba {rec['numba']}.",
+        f"dgemm (numpy, 2000²): {rec['dgemm_gflops']:.1f} GFLOP/s. C_ℓ0 = {rec['Cl0']:.6f} "
+        f"(p_ss = 3ω₁ = {rec['p_ss']:.3f} rad/s). Engine: {rec['engine']}.",
+        f"Reference: Dopri8 rtol 1e-11 ({rec['reference_diverged']} of the accuracy samples diverge, "
+        "excluded from errors).",
+        "",
+        "| method | traj/s | jaxflight speed-up | compile s | ξ err median / p95 (rad) | roll-rate rel err median / p95 | compared / diverged / mismatched |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for k, v in rec["methods"].items():
         e = v.get("errors")
-        es = (f"{e['xi_median']:.1e} / {e['xi_p95']:.1e}", f"{e['roll_median']:.1e} / {e['roll_p95']:.1e}",
-              f"{e['n_compared']} / {e['n_diverged']} / {e['result_mismatch']}") if e else ("–", "–", "–")
-        lines.append(f"| {k} | {v['traj_per_s']:.4g} | {v['jaxflight_speedup']:.3g}× | "
-                     f"{v.get('compile_s', float('nan')):.2f} | {es[0]} | {es[1]} | {es[2]} |")
+        es = (
+            (
+                f"{e['xi_median']:.1e} / {e['xi_p95']:.1e}",
+                f"{e['roll_median']:.1e} / {e['roll_p95']:.1e}",
+                f"{e['n_compared']} / {e['n_diverged']} / {e['result_mismatch']}",
+            )
+            if e
+            else ("–", "–", "–")
+        )
+        lines.append(
+            f"| {k} | {v['traj_per_s']:.4g} | {v['jaxflight_speedup']:.3g}× | "
+            f"{v.get('compile_s', float('nan')):.2f} | {es[0]} | {es[1]} | {es[2]} |"
+        )
     j = rec["methods"]["jaxflight"]
-    lines += ["",
-              f"jaxflight: {j['samples']} samples in {j['chunk']}-sample chunks, {j['wall_total_s']:.1f} s wall "
-              f"including compilation ({j['cpu_total_s']:.1f} s CPU), recompilations across chunks: "
-              f"{j['recompilations']}; lock-in {j['lock_in']}, diverged {j['diverged']}.",
-              f"Achieved {j['gflops']:.2f} GFLOP/s ({100 * j['gflops'] / rec['dgemm_gflops']:.1f} % of dgemm); "
-              f"{j['flops_per_sample']:.3g} FLOP per trajectory (XLA cost analysis).",
-              f"Memory: peak RSS increase during the engine runs {j['peak_rss_increase_mb']:.0f} MB; model "
-              f"working memory {j['bytes_per_sample_model']} bytes/sample (outputs ~100 bytes/sample); "
-              f"process peak RSS {rec['peak_rss_mb']:.0f} MB. Total benchmark time {rec['total_s']:.0f} s."]
+    lines += [
+        "",
+        f"jaxflight: {j['samples']} samples in {j['chunk']}-sample chunks, {j['wall_total_s']:.1f} s wall "
+        f"including compilation ({j['cpu_total_s']:.1f} s CPU), recompilations across chunks: "
+        f"{j['recompilations']}; lock-in {j['lock_in']}, diverged {j['diverged']}.",
+        f"Achieved {j['gflops']:.2f} GFLOP/s ({100 * j['gflops'] / rec['dgemm_gflops']:.1f} % of dgemm); "
+        f"{j['flops_per_sample']:.3g} FLOP per trajectory (XLA cost analysis).",
+        f"Memory: peak RSS increase during the engine runs {j['peak_rss_increase_mb']:.0f} MB; model "
+        f"working memory {j['bytes_per_sample_model']} bytes/sample (outputs ~100 bytes/sample); "
+        f"process peak RSS {rec['peak_rss_mb']:.0f} MB. Total benchmark time {rec['total_s']:.0f} s.",
+    ]
     with open(base + ".md", "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))

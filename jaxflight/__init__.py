@@ -56,6 +56,37 @@ from ._case import (
     parse_case as parse_case,
     table1 as table1,
 )
+from ._ensemble.dispersion import (
+    AbstractDistribution as AbstractDistribution,
+    Dispersion as Dispersion,
+    DispersionError as DispersionError,
+    Fixed as Fixed,
+    LogNormal as LogNormal,
+    Normal as Normal,
+    TruncatedNormal as TruncatedNormal,
+    Uniform as Uniform,
+)
+from ._ensemble.driver import EnsembleJob as EnsembleJob, run_ensemble as run_ensemble
+from ._ensemble.executors import (
+    ChunkError as ChunkError,
+    DaskExecutor as DaskExecutor,
+    LocalExecutor as LocalExecutor,
+    ShardedExecutor as ShardedExecutor,
+)
+from ._ensemble.stats import (
+    Probability as Probability,
+    binned_outcome as binned_outcome,
+    clopper_pearson_interval as clopper_pearson_interval,
+    format_summary as format_summary,
+    plot_histogram as plot_histogram,
+    plot_outcome_map as plot_outcome_map,
+    probability as probability,
+    quantiles as quantiles,
+    statistic_function as statistic_function,
+    statistic_gradient as statistic_gradient,
+    summarize as summarize,
+    wilson_interval as wilson_interval,
+)
 from ._fit import (
     CHANNELS as CHANNELS,
     FREE_NAMES as FREE_NAMES,

@@ -136,9 +136,9 @@ def test_vmap_over_chunks_equals_loop(table1_case):
     settings = engine.EnsembleSettings(duration=1.0)
     inits = [_resolve(params, _samples(2, seed=k)) for k in (4, 5)]
     stacked = jax.tree.map(lambda *a: jnp.stack(a), *inits)
-    vm = jax.vmap(lambda a, b, c, d: engine.run_chunk(jf.CoupledYawRoll(), params, a, b, c, d, settings))(
-        *stacked
-    )
+    vm = jax.vmap(
+        lambda a, b, c, d: engine.run_chunk(jf.CoupledYawRoll(), params, a, b, c, d, settings)
+    )(*stacked)
     for k, init in enumerate(inits):
         loop = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings)
         np.testing.assert_allclose(vm.final_state[k], loop.final_state, rtol=1e-12, atol=1e-14)
@@ -233,7 +233,11 @@ def test_lock_in_at_resonance_only(table1_case):
     s["roll_rate"] = rates
     settings = engine.EnsembleSettings(duration=8.0, lock_in_window=4.0)
     out = engine.run_chunk(jf.PrescribedRoll(), params, *_resolve(params, s), settings)
-    w1 = params.epicyclic_rates(params.pbar_of(jnp.asarray(rates)))[0] * params.speed / params.diameter
+    w1 = (
+        params.epicyclic_rates(params.pbar_of(jnp.asarray(rates)))[0]
+        * params.speed
+        / params.diameter
+    )
     np.testing.assert_allclose(np.asarray(w1) * [1, 3], rates, rtol=1e-10)
     assert np.asarray(out.lock_in).tolist() == [True, False]
 
@@ -257,7 +261,9 @@ def test_float32_close_to_float64(table1_case):
     params = _resonance_config(table1_case).nondimensional()
     s = _samples(8, seed=50)
     init = _resolve(params, s)
-    o64 = engine.run_chunk(jf.CoupledYawRoll(), params, *init, engine.EnsembleSettings(duration=20.0))
+    o64 = engine.run_chunk(
+        jf.CoupledYawRoll(), params, *init, engine.EnsembleSettings(duration=20.0)
+    )
     o32 = engine.run_chunk(
         jf.CoupledYawRoll(), params, *init, engine.EnsembleSettings(duration=20.0, dtype="float32")
     )
@@ -289,7 +295,23 @@ def test_bad_shapes_raise(table1_case):
     params = table1_case.config.nondimensional()
     settings = engine.EnsembleSettings(duration=1.0)
     with pytest.raises(ValueError, match="pbar0"):
-        engine.run_chunk(jf.CoupledYawRoll(), params, jnp.zeros(3) + 0j, jnp.zeros(3) + 0j, jnp.zeros(3), jnp.zeros(2), settings)
+        engine.run_chunk(
+            jf.CoupledYawRoll(),
+            params,
+            jnp.zeros(3) + 0j,
+            jnp.zeros(3) + 0j,
+            jnp.zeros(3),
+            jnp.zeros(2),
+            settings,
+        )
     bad = eqx.tree_at(lambda p: p.Cl0, params, jnp.zeros(5))
     with pytest.raises(ValueError, match="Cl0"):
-        engine.run_chunk(jf.CoupledYawRoll(), bad, jnp.zeros(3) + 0j, jnp.zeros(3) + 0j, jnp.zeros(3), jnp.zeros(3), settings)
+        engine.run_chunk(
+            jf.CoupledYawRoll(),
+            bad,
+            jnp.zeros(3) + 0j,
+            jnp.zeros(3) + 0j,
+            jnp.zeros(3),
+            jnp.zeros(3),
+            settings,
+        )

@@ -135,6 +135,12 @@ def test_gradient_of_mean_max_aoa_matches_finite_differences():
     assert value == pytest.approx(float(f(x0)), rel=1e-12)
     np.testing.assert_allclose(grad["Cl0"], float(fd), rtol=1e-5)
     assert abs(grad["Cl0"]) > 1e-4
+    # Reverse mode (the default) agrees with forward mode; several keys at once.
+    _, rev = statistic_gradient(case, wrt=("Cl0", "Cmq"), **kw)
+    _, fwd = statistic_gradient(case, wrt=("Cl0", "Cmq"), mode="forward", **kw)
+    for k in ("Cl0", "Cmq"):
+        np.testing.assert_allclose(rev[k], fwd[k], rtol=1e-10)
+    np.testing.assert_allclose(rev["Cl0"], grad["Cl0"], rtol=1e-10)
     with pytest.raises(ValueError, match="dispersed"):
         statistic_gradient(case, wrt=("k1",), **kw)
     with pytest.raises(ValueError, match="cannot differentiate"):

@@ -66,7 +66,7 @@ class EnsembleSettings(eqx.Module):
     - `duration`: flight time, s.
     - `aoa_limit`: total angle of attack, rad, beyond which a sample stops with
       `RESULTS.diverged` (its state at the stop is kept). Default 1.0 rad.
-    - `method`: `"dop853-phasor"` (default; Dormand–Prince 8th order, 12 stages),
+    - `method`: `"dop853-phasor"` (default; Dormand–Prince 8th order, 12 stages, dt 0.08 s),
       `"dopri5-phasor"` (5th order, 6 stages) or `"rk4-phasor"` (classical RK4), all fixed
       step with the roll orientation carried as a unit phasor.
     - `dt`: step, s of flight (default per method, `DEFAULT_DT`, chosen to meet median
@@ -84,9 +84,17 @@ class EnsembleSettings(eqx.Module):
     - `history_every`: save ξ and the roll rate every this many steps (plus s = 0);
       `None` saves no history (summaries only: ~100 bytes of output per sample).
     - `dtype`: `"float64"` (default; needs `jax_enable_x64`) or `"float32"`.
+    - `aoa_substeps`: |ξ| is also checked (for `max_total_aoa` and the divergence stop) at
+      `aoa_substeps − 1` interior points of every step, on the cubic Hermite interpolant of
+      ξ, ξ' at the step ends (no extra right-hand-side evaluations). Default 8: max α_T to
+      ~1e-5 rad (median) on the resonance passage; 1 checks step points only.
     - `segment`: steps per rematerialised segment for reverse-mode gradients (default
       `history_every`, else ≈ √n). Memory for reverse mode scales as `n/segment + segment`
       states per sample.
+    - `unroll`: trace every RK stage instead of looping over stages (slower to compile and,
+      on XLA-CPU, to run; kept for experiments).
+    - `tile`: samples integrated together (default 1024); a larger chunk runs tile after
+      tile so the stage arrays stay in cache. `None`: the whole chunk at once.
     """
 
     duration: float = eqx.field(static=True)
@@ -101,6 +109,7 @@ class EnsembleSettings(eqx.Module):
     segment: int | None = eqx.field(default=None, static=True)
     unroll: bool = eqx.field(default=False, static=True)
     tile: int | None = eqx.field(default=1024, static=True)
+    lanes: int = eqx.field(default=2, static=True)
 
     def __check_init__(self):
         def positive(name, value, unit=""):
@@ -218,7 +227,22 @@ def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
         dyn_i, a, b, c, d = args
         return _run_tile(form, settings, eqx.combine(dyn_i, static), a, b, c, d)
 
-    out = jax.lax.map(one, (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0)))
+    xs = (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0))
+    lanes = min(settings.lanes, n_tiles)
+    if lanes > 1:
+        # Independent loops over interleaved groups of tiles: XLA-CPU's runtime may run
+        # independent loops concurrently on its thread pool (one per core).
+        parts = [
+            jax.lax.map(one, jax.tree.map(lambda x: x[g::lanes], xs)) for g in range(lanes)
+        ]
+        out = jax.tree.map(
+            lambda *p: jnp.zeros((n_tiles,) + p[0].shape[1:], p[0].dtype)
+            .at[jnp.concatenate([jnp.arange(g, n_tiles, lanes) for g in range(lanes)])]
+            .set(jnp.concatenate(p)),
+            *parts,
+        )
+    else:
+        out = jax.lax.map(one, xs)
     return jax.tree.map(lambda x: x.reshape((n_tiles * tile,) + x.shape[2:])[:n], out)
 
 

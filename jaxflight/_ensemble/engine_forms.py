@@ -14,6 +14,8 @@ A form maps between the model's state layout and the engine state, a tuple of `(
 arrays (complex or real). `const` holds per-sample constants that are not integrated.
 """
 
+import abc
+
 import equinox as eqx
 import jax.numpy as jnp
 
@@ -40,33 +42,34 @@ def _phasor(angle):
 class AbstractForm(eqx.Module):
     """Engine form of a model. Engine state: tuple of `(N,)` arrays."""
 
+    @abc.abstractmethod
     def init(self, params, xi0, dxi0, phi0, pbar0):
         """`(y, const)` at s = 0 from Murphy initial values."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def rhs(self, s, y, args):
         """d/ds of the engine state; `args = (params, const)`."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def renormalise(self, y):
-        raise NotImplementedError
+        """Phasors pulled back to unit modulus."""
 
+    @abc.abstractmethod
     def observe(self, y, const):
         """`(ξ, p̄)`: complex angle of attack (non-rolling frame) and p d/V."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def xi_rate(self, k, const):
         """ξ' (per caliber) from the derivative of the engine state."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def model_state(self, y, const):
         """Model state layout, `(k, N)`, angles as angles."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def safe(self, y, active):
         """State fed to the step: inactive samples get a benign state (no overflow, no NaN
         in the discarded computation or its derivatives)."""
-        raise NotImplementedError
 
 
 class YawRollForm(AbstractForm):
