@@ -13,6 +13,10 @@ from ._aerodynamics import (
     MachTable as MachTable,
     convert_rate_derivatives as convert_rate_derivatives,
 )
+from ._analysis.combined import (
+    combined_initial_modes as combined_initial_modes,
+    combined_nonresonant as combined_nonresonant,
+)
 from ._analysis.critical import (
     CriticalRollRates as CriticalRollRates,
     cl0_for_roll_rate as cl0_for_roll_rate,
@@ -29,6 +33,10 @@ from ._analysis.critical import (
     steady_pbar as steady_pbar,
     steady_roll_rate as steady_roll_rate,
 )
+from ._analysis.induced_roll_ms import (
+    induced_roll_rate as induced_roll_rate,
+    induced_roll_slow_flow as induced_roll_slow_flow,
+)
 from ._analysis.linear_theory import (
     LinearTheory as LinearTheory,
     TricyclicMotion as TricyclicMotion,
@@ -42,6 +50,32 @@ from ._analysis.linear_theory import (
     vacuum_drift as vacuum_drift,
     yaw_of_repose as yaw_of_repose,
     yaw_of_repose_approx as yaw_of_repose_approx,
+)
+from ._analysis.multiple_scales import (
+    cubic_response as cubic_response,
+    modal_frequencies as modal_frequencies,
+    resonant_gain as resonant_gain,
+)
+from ._analysis.nonresonant import (
+    nonresonant_initial_modes as nonresonant_initial_modes,
+    nonresonant_yaw as nonresonant_yaw,
+)
+from ._analysis.resonance_stability import (
+    ResonanceCoefficients as ResonanceCoefficients,
+    resonance_coefficients as resonance_coefficients,
+    resonance_eigenvalues as resonance_eigenvalues,
+    resonance_root_locus as resonance_root_locus,
+    resonance_slow_flow as resonance_slow_flow,
+    resonance_stability_matrix as resonance_stability_matrix,
+    resonance_stability_matrix_as_printed as resonance_stability_matrix_as_printed,
+)
+from ._analysis.resonant import (
+    nutation_slow_flow as nutation_slow_flow,
+    resonant_initial_modes as resonant_initial_modes,
+    resonant_phase_flow as resonant_phase_flow,
+    resonant_saddle as resonant_saddle,
+    resonant_separatrix as resonant_separatrix,
+    resonant_yaw as resonant_yaw,
 )
 from ._atmosphere import (
     ISA1976 as ISA1976,

@@ -109,7 +109,6 @@ class EnsembleSettings(eqx.Module):
     segment: int | None = eqx.field(default=None, static=True)
     unroll: bool = eqx.field(default=False, static=True)
     tile: int | None = eqx.field(default=1024, static=True)
-    lanes: int = eqx.field(default=2, static=True)
 
     def __check_init__(self):
         def positive(name, value, unit=""):
@@ -227,22 +226,7 @@ def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
         dyn_i, a, b, c, d = args
         return _run_tile(form, settings, eqx.combine(dyn_i, static), a, b, c, d)
 
-    xs = (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0))
-    lanes = min(settings.lanes, n_tiles)
-    if lanes > 1:
-        # Independent loops over interleaved groups of tiles: XLA-CPU's runtime may run
-        # independent loops concurrently on its thread pool (one per core).
-        parts = [
-            jax.lax.map(one, jax.tree.map(lambda x: x[g::lanes], xs)) for g in range(lanes)
-        ]
-        out = jax.tree.map(
-            lambda *p: jnp.zeros((n_tiles,) + p[0].shape[1:], p[0].dtype)
-            .at[jnp.concatenate([jnp.arange(g, n_tiles, lanes) for g in range(lanes)])]
-            .set(jnp.concatenate(p)),
-            *parts,
-        )
-    else:
-        out = jax.lax.map(one, xs)
+    out = jax.lax.map(one, (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0)))
     return jax.tree.map(lambda x: x.reshape((n_tiles * tile,) + x.shape[2:])[:n], out)
 
 
