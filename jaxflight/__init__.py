@@ -101,6 +101,11 @@ from ._ensemble.dispersion import (
     Uniform as Uniform,
 )
 from ._ensemble.driver import EnsembleJob as EnsembleJob, run_ensemble as run_ensemble
+from ._ensemble.engine import (
+    ChunkOutputs as ChunkOutputs,
+    EnsembleSettings as EnsembleSettings,
+    run_chunk as run_chunk,
+)
 from ._ensemble.executors import (
     ChunkError as ChunkError,
     DaskExecutor as DaskExecutor,

@@ -164,24 +164,30 @@ def simulate(
             f"The initial total angle of attack |ξ| = {float(np.abs(xi0)):.4g} rad exceeds "
             f"`aoa_limit` = {aoa_limit} rad; reduce k1 + k2 or raise `aoa_limit`."
         )
-    duration = jnp.asarray(duration, dtype=jnp.result_type(float))
     if ts is None:
+        # Build the save grid from concrete values: under `jit` a converted `duration`
+        # would be a tracer even when the caller passed a Python number.
         step = duration / 2000 if save_every is None else save_every
         check_positive("save_every", step, unit="s")
-        if is_concrete(duration) and is_concrete(step):
-            n = int(np.floor(float(duration) / float(step) + 1e-9)) + 1
-            ts = jnp.minimum(jnp.arange(n) * step, duration)
-        else:
+        if not (is_concrete(duration) and is_concrete(step)):
             raise ValueError("With a traced `duration`, give the save times `ts` explicitly.")
-    ts = jnp.asarray(ts, dtype=jnp.result_type(float))
+        d_val, step_val = float(np.asarray(duration)), float(np.asarray(step))
+        n = int(np.floor(d_val / step_val + 1e-9)) + 1
+        ts = np.minimum(np.arange(n) * step_val, d_val)
     if is_concrete(ts) and is_concrete(duration):
         t_np = np.asarray(ts)
         if t_np.ndim != 1 or t_np.size == 0:
             raise ValueError(
                 f"`ts` must be a non-empty 1-D array of times, got shape {t_np.shape}."
             )
-        if np.any(np.diff(t_np) < 0) or t_np[0] < 0 or t_np[-1] > float(duration) * (1 + 1e-12):
+        if (
+            np.any(np.diff(t_np) < 0)
+            or t_np[0] < 0
+            or t_np[-1] > float(np.asarray(duration)) * (1 + 1e-12)
+        ):
             raise ValueError("`ts` must be increasing and lie within [0, duration] seconds.")
+    duration = jnp.asarray(duration, dtype=jnp.result_type(float))
+    ts = jnp.asarray(ts, dtype=jnp.result_type(float))
     y0 = model.initial_state(params, xi0, dxi0, phi0, pbar0)
     s_save = params.arclength_of(ts)
     s1 = params.arclength_of(duration)

@@ -167,8 +167,10 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
     # Same to rounding (XLA may vectorise a different batch length differently).
     np.testing.assert_allclose(out.final_state[:4], clean.final_state, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(out.max_total_aoa[:4], clean.max_total_aoa, rtol=1e-13)
-    # The diverged sample is frozen just past the limit, with a finite state and stop time.
-    assert 0.5 < abs(complex(out.final_xi[4])) < 0.7
+    # The diverged sample is frozen at its last step point within the limit, with a finite
+    # state; its maximum is that of the first dense point past the limit (no blow-up).
+    assert abs(complex(out.final_xi[4])) <= 0.5
+    assert 0.5 < float(out.max_total_aoa[4]) < 0.6
     assert 0.0 < float(out.stop_time[4]) < 6.0
     assert np.all(np.isfinite(np.asarray(out.final_state[4])))
     # Agrees with simulate's event (stop time to within one engine step).
@@ -181,7 +183,10 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
         aoa_limit=0.5,
     )
     assert int(ref.result) == jf.RESULTS.diverged
-    assert abs(float(out.stop_time[4]) - float(ref.stop_time)) <= settings.step + 1e-9
+    assert (
+        abs(float(out.stop_time[4]) - float(ref.stop_time))
+        <= settings.step / settings.aoa_substeps + 1e-9
+    )
     assert not np.any(np.asarray(out.lock_in[4:]))
 
 

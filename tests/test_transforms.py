@@ -106,3 +106,18 @@ def test_grad_through_geometry_and_flight(table1_case):
         e = jnp.zeros(2).at[i].set(h)
         fd = (final_p(x + e) - final_p(x - e)) / (2 * h)
         assert float(g[i]) == pytest.approx(float(fd), rel=1e-5)
+
+
+def test_simulate_inside_filter_jit_with_python_duration(table1_case):
+    # A Python `duration` stays static under `eqx.filter_jit`; the save grid is built from it.
+    f = eqx.filter_jit(
+        lambda k1: jf.simulate(
+            jf.CoupledYawRoll(), table1_case.config, _init(k1), duration=1.0, save_every=0.1
+        )
+    )
+    inside = f(jnp.asarray(0.12))
+    outside = jf.simulate(
+        jf.CoupledYawRoll(), table1_case.config, _init(0.12), duration=1.0, save_every=0.1
+    )
+    assert inside.xi.shape == (11,)
+    np.testing.assert_allclose(inside.xi, outside.xi, rtol=1e-12)

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 
 from .._models._equations import rate_from_xi_rate
 from .._parameters import NondimensionalParameters
+from .linear_theory import murphy_coefficients as linear_murphy_coefficients
 
 # Terms of conj(ξ₁)³ = Σ binom · conj(m₁)^a conj(m₂)^b: (a, b, multiplicity).
 CUBIC_TERMS = ((3, 0, 1.0), (2, 1, 3.0), (1, 2, 3.0), (0, 3, 1.0))
@@ -35,16 +36,11 @@ CUBIC_TERMS = ((3, 0, 1.0), (2, 1, 3.0), (1, 2, 3.0), (0, 3, 1.0))
 def murphy_coefficients(params: NondimensionalParameters, pbar):
     """`(P, H, M, T, R)` of eqs. 2.7, 2.21–2.24 (with the core's C_D terms), per caliber.
 
-    `H = C*_Lα − C*_D − k_t⁻²(C*_mq + C*_mα̇)`, `M = k_t⁻² C*_mα`,
-    `T = C*_Lα + k_a⁻² C*_mpα`, `R = −k_t⁻² C*_mγδ²`, `C*_Lα = C*_Nα − C*_D`.
+    [`jaxflight.murphy_coefficients`][] plus the cubic moment `R = −k_t⁻² C*_mγδ²` (eq. 2.24),
+    in the order the multiple-scales formulas use.
     """
-    big_p = params.inertia_ratio * pbar
-    cla = params.CNa - params.CD
-    h = cla - params.CD - params.kt2 * (params.Cmq + params.Cmad)
-    m = params.kt2 * params.Cma
-    t = cla + params.ka2 * params.Cmpa
-    r = -params.kt2 * params.Cmgd2
-    return big_p, h, m, t, r
+    big_p, m, h, t = linear_murphy_coefficients(params, pbar)
+    return big_p, h, m, t, -params.kt2 * params.Cmgd2
 
 
 def linear_matrix(params: NondimensionalParameters, pbar):

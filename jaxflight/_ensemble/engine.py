@@ -159,17 +159,21 @@ class ChunkOutputs(eqx.Module):
 
     **Fields:**
 
-    - `max_total_aoa`: max of |ξ| over the step points up to the stop, rad.
+    - `max_total_aoa`: max of |ξ| over the step and dense points up to the stop, rad (for a
+      diverged sample: up to the first point beyond `aoa_limit`, so it is just above it).
     - `time_of_max_aoa`: time of that maximum, s.
-    - `final_roll_rate`: roll rate p at the stop (or the end), rad/s.
-    - `final_xi`: complex angle of attack ξ at the stop, rad, non-rolling frame.
-    - `final_state`: the model's state at the stop, `(N, k)`, in the model's layout
+    - `final_roll_rate`: roll rate p at the end, or for a stopped sample at its last
+      step point within the limit (finite), rad/s.
+    - `final_xi`: complex angle of attack ξ there, rad, non-rolling frame.
+    - `final_state`: the model's state there, `(N, k)`, in the model's layout
       (`[Re ξ, Im ξ, Re μ, Im μ, φ, p̄]`, or the 8 induced-roll states), φ as an angle.
     - `lock_in`: roll lock-in flag (definition in [`EnsembleSettings`][]).
     - `result`: [`jaxflight.RESULTS`][] codes: `successful`, `diverged` (|ξ| > aoa_limit;
-      frozen at the first step beyond it), `nonfinite` (frozen at the last finite state).
+      frozen at its last step point within the limit), `nonfinite` (frozen at the last
+      finite state).
       Fixed steps never give `max_steps_reached`.
-    - `stop_time`: time the sample stopped (the duration when successful), s.
+    - `stop_time`: time the sample stopped (the duration when successful), s; for a
+      diverged sample the first (dense) point beyond `aoa_limit`, resolution step/aoa_substeps.
     - `history_time`, `history_xi`, `history_roll_rate`: `(N, n_hist)` histories every
       `history_every` steps from t = 0 (s, rad, rad/s; held at the stop state, with the
       stop time, after a stop), or `None`.
@@ -289,33 +293,45 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
         y_new = form.renormalise(y_new)
         s_new = s + h
         xi, pbar = form.observe(y_new, const)
-        a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
-        s_a2 = s_new
+        a2_end = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
+        points = []
         if m > 1:
-            # Max of |ξ| between step points from the Hermite cubic on (ξ, ξ') at both ends.
+            # |ξ| between step points from the Hermite cubic on (ξ, ξ') at both ends.
             xi0 = form.observe(y_in, const)[0]
             d0 = h * form.xi_rate(k_in, const)
             d1 = h * form.xi_rate(k_new, const)
             for j in range(m - 1):
                 xj = w00[j] * xi0 + w10[j] * d0 + w01[j] * xi + w11[j] * d1
-                aj = jnp.real(xj) ** 2 + jnp.imag(xj) ** 2
-                up = aj > a2
-                a2 = jnp.where(up, aj, a2)
-                s_a2 = jnp.where(up, s + theta[j] * h, s_a2)
+                points.append((jnp.real(xj) ** 2 + jnp.imag(xj) ** 2, s + theta[j] * h))
+        points.append((a2_end, s_new))
+        # Scan the points in order and stop at the first beyond the limit: the maximum and
+        # the stop time then describe the motion up to the divergence, not the blow-up that
+        # a long fixed step can integrate past it.
+        crossed = jnp.zeros_like(active)
+        a2, s_a2, s_cross = jnp.zeros_like(a2_end), s_new + zeros, s_new + zeros
+        for aj, sj in points:
+            use = ~crossed
+            up = use & (aj > a2)
+            a2 = jnp.where(up, aj, a2)
+            s_a2 = jnp.where(up, sj, s_a2)
+            hit = use & (aj > lim2)
+            s_cross = jnp.where(hit, sj, s_cross)
+            crossed = crossed | hit
         finite = _all_finite(y_new) & _all_finite(k_new)
         ok = active & finite
-        div = ok & (a2 > lim2)
+        div = ok & crossed
         bad = active & ~finite
         better = ok & (a2 > c["a2max"])
+        keep = ok & ~div  # a diverged sample keeps its last state within the limit
         c = dict(
-            y=_where(ok, y_new, c["y"]),
-            k=_where(ok, k_new, c["k"]),
-            active=ok & ~div,
+            y=_where(keep, y_new, c["y"]),
+            k=_where(keep, k_new, c["k"]),
+            active=keep,
             result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
-            s_stop=jnp.where(div | bad, s_new, c["s_stop"]),
+            s_stop=jnp.where(div, s_cross, jnp.where(bad, s_new, c["s_stop"])),
             a2max=jnp.where(better, a2, c["a2max"]),
             s_max=jnp.where(better, s_a2, c["s_max"]),
-            s_out=jnp.where(ok & outside(pbar), s_new, c["s_out"]),
+            s_out=jnp.where(keep & outside(pbar), s_new, c["s_out"]),
             n=c["n"] + 1,
         )
         return c, None
