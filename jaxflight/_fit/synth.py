@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aerodynamics import COEFFICIENT_NAMES
 from .._case import Case
 from .._initial import AbstractInitialState, ModalInitialState
 from .._models import AbstractModel, CoupledYawRoll
@@ -179,22 +180,7 @@ def synthesize(
         "roll_rate": np.asarray(sol.roll_rate),
     }
     rng = np.random.default_rng([int(seed if noise_seed is None else noise_seed), 1])
-    coeffs = {
-        n: getattr(case.config.aero, n)
-        for n in (
-            "CNa",
-            "Cma",
-            "Cmq",
-            "Cmad",
-            "Cmpa",
-            "CNgd2",
-            "Cmgd2",
-            "Cl0",
-            "Clp",
-            "Clgd4",
-            "CD",
-        )
-    }
+    coeffs = {n: getattr(case.config.aero, n) for n in COEFFICIENT_NAMES if n != "CLa"}
     out = []
     n = ts.size
     for i in range(len(initial)):
