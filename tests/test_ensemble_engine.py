@@ -168,9 +168,9 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
     np.testing.assert_allclose(out.final_state[:4], clean.final_state, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(out.max_total_aoa[:4], clean.max_total_aoa, rtol=1e-13)
     # The diverged sample is frozen at its last step point within the limit, with a finite
-    # state; its maximum is that of the first dense point past the limit (no blow-up).
+    # state; its maximum is reported as the limit itself (never a blown-up value).
     assert abs(complex(out.final_xi[4])) <= 0.5
-    assert 0.5 < float(out.max_total_aoa[4]) < 0.6
+    assert float(out.max_total_aoa[4]) == pytest.approx(0.5, rel=1e-12)
     assert 0.0 < float(out.stop_time[4]) < 6.0
     assert np.all(np.isfinite(np.asarray(out.final_state[4])))
     # Agrees with simulate's event (stop time to within one engine step).

@@ -159,9 +159,10 @@ class ChunkOutputs(eqx.Module):
 
     **Fields:**
 
-    - `max_total_aoa`: max of |ξ| over the step and dense points up to the stop, rad (for a
-      diverged sample: up to the first point beyond `aoa_limit`, so it is just above it).
-    - `time_of_max_aoa`: time of that maximum, s.
+    - `max_total_aoa`: max of |ξ| over the step and dense points, rad. A diverged sample
+      reports exactly `aoa_limit` (its motion left the model's range: the true maximum is
+      unknown, and a long fixed step can integrate far past the blow-up).
+    - `time_of_max_aoa`: time of that maximum (for a diverged sample: of the crossing), s.
     - `final_roll_rate`: roll rate p at the end, or for a stopped sample at its last
       step point within the limit (finite), rad/s.
     - `final_xi`: complex angle of attack ξ there, rad, non-rolling frame.
@@ -304,23 +305,26 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
                 xj = w00[j] * xi0 + w10[j] * d0 + w01[j] * xi + w11[j] * d1
                 points.append((jnp.real(xj) ** 2 + jnp.imag(xj) ** 2, s + theta[j] * h))
         points.append((a2_end, s_new))
-        # Scan the points in order and stop at the first beyond the limit: the maximum and
-        # the stop time then describe the motion up to the divergence, not the blow-up that
-        # a long fixed step can integrate past it.
+        # Scan the points in order up to the first beyond the limit. Past it the cubic
+        # model can blow up within one long fixed step (|ξ| ~ 1e48 seen), so a diverged
+        # sample reports max |ξ| = aoa_limit at the crossing: the motion left the model's
+        # range and its true maximum is unknown.
         crossed = jnp.zeros_like(active)
         a2, s_a2, s_cross = jnp.zeros_like(a2_end), s_new + zeros, s_new + zeros
         for aj, sj in points:
             use = ~crossed
-            up = use & (aj > a2)
+            hit = use & (aj > lim2)
+            up = use & ~hit & (aj > a2)
             a2 = jnp.where(up, aj, a2)
             s_a2 = jnp.where(up, sj, s_a2)
-            hit = use & (aj > lim2)
             s_cross = jnp.where(hit, sj, s_cross)
             crossed = crossed | hit
         finite = _all_finite(y_new) & _all_finite(k_new)
         ok = active & finite
         div = ok & crossed
         bad = active & ~finite
+        a2 = jnp.where(div, lim2, a2)
+        s_a2 = jnp.where(div, s_cross, s_a2)
         better = ok & (a2 > c["a2max"])
         keep = ok & ~div  # a diverged sample keeps its last state within the limit
         c = dict(
