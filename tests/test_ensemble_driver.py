@@ -20,31 +20,9 @@ from jaxflight._ensemble.driver import make_job, run_directory, run_ensemble
 from jaxflight._ensemble.engine import EnsembleSettings, run_chunk
 from jaxflight._ensemble.sampling import apply_samples, draw
 
-DISPERSION = """
-[dispersion]
-k1 = {dist = "uniform", low = 0.02, high = 0.4}
-theta1 = {dist = "uniform", low = 0.0, high = 6.283185307179586}
-Cl0 = {dist = "normal", mean = 0.2, std = 0.02}
-"""
-# Short flights and RK4 keep compilation and runs quick; the CLI derives the same settings
-# from the case (lock-in window = duration/4), so CLI and in-process runs share results.
-CASE_TEXT = table1_text().replace("duration = 30.0", "duration = 2.0") + DISPERSION
-SETTINGS = EnsembleSettings(duration=2.0, lock_in_window=0.5, method="rk4-phasor", dt=4e-3)
+from .ensemble_helpers import CASE_TEXT, DISPERSION, PER_SAMPLE, SETTINGS
+
 CLI_FLAGS = ["--method", "rk4-phasor", "--dt", "0.004", "--no-progress"]
-PER_SAMPLE = (
-    "k1",
-    "theta1",
-    "Cl0",
-    "max_total_aoa",
-    "time_of_max_aoa",
-    "final_roll_rate",
-    "final_alpha",
-    "final_beta",
-    "lock_in",
-    "result",
-    "stop_time",
-    "final_state",
-)
 
 
 @pytest.fixture(scope="module")

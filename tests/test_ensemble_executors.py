@@ -8,43 +8,14 @@ import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 import xarray as xr
 
 import jaxflight as jf
-from jaxflight._case import table1_text
 from jaxflight._ensemble.driver import compute_chunk, run_ensemble
-from jaxflight._ensemble.engine import EnsembleSettings
 from jaxflight._ensemble.executors import ChunkError, LocalExecutor, get_executor
 
-DISPERSION = """
-[dispersion]
-k1 = {dist = "uniform", low = 0.02, high = 0.4}
-theta1 = {dist = "uniform", low = 0.0, high = 6.283185307179586}
-Cl0 = {dist = "normal", mean = 0.2, std = 0.02}
-"""
-CASE_TEXT = table1_text().replace("duration = 30.0", "duration = 2.0") + DISPERSION
-SETTINGS = EnsembleSettings(duration=2.0, lock_in_window=0.5, method="rk4-phasor", dt=4e-3)
-PER_SAMPLE = (
-    "k1",
-    "theta1",
-    "Cl0",
-    "max_total_aoa",
-    "time_of_max_aoa",
-    "final_roll_rate",
-    "final_alpha",
-    "final_beta",
-    "lock_in",
-    "result",
-    "stop_time",
-    "final_state",
-)
-
-
-def assert_same(a, b):
-    for name in PER_SAMPLE:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+from .ensemble_helpers import CASE_TEXT, SETTINGS, assert_same
 
 
 @pytest.fixture(scope="module")
