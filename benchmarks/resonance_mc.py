@@ -399,7 +399,7 @@ def main():
         diverged=div,
     )
     # FLOP count of one step, from XLA's cost analysis of a single DOP853 step on N samples.
-    from jaxflight._ensemble._integrators import rk_step_fsal
+    from jaxflight._ensemble._integrators import rk_step
     from jaxflight._ensemble.engine_forms import form_of
 
     form = form_of(jf.CoupledYawRoll())
@@ -407,11 +407,11 @@ def main():
     kk = form.rhs(0.0, ys, (params, const))
     fl = (
         jax.jit(
-            lambda y, k: rk_step_fsal(
-                TABLEAUS["dop853"], form.rhs, 0.0, y, k, 1.0, (params, const), unroll=True
+            lambda y, k, gate: rk_step(
+                TABLEAUS["dop853"], form.rhs, 0.0, y, k, 1.0, (params, const), gate=gate
             )
         )
-        .lower(ys, kk)
+        .lower(ys, kk, jnp.asarray(True))
         .compile()
         .cost_analysis()
     )

@@ -239,9 +239,10 @@ BAD_CASE = CASE_TEXT.replace(
 
 
 def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
-    """Unstable parameters (tiny Ix: the fixed RK4 step is unstable in roll) give
-    non-finite samples; they are kept, flagged, counted and listed, exit status 3, and the
-    other samples' results are bitwise those they have without them."""
+    """Unstable parameters (tiny Ix: the fixed RK4 step is unstable in roll) make the
+    integration fail (the roll phasor's modulus blows up: `solver_failed`); the samples are
+    kept, flagged, counted and listed, exit status 3, and the other samples' results are
+    bitwise those they have without them. (NaN states: test_ensemble_engine.)"""
     case_file = tmp_path / "bad.toml"
     case_file.write_text(BAD_CASE)
     out = tmp_path / "bad.nc"
@@ -251,10 +252,10 @@ def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
     text = capsys.readouterr().out
     ds = xr.load_dataset(out)
     codes = ds["result"].values
-    bad = np.flatnonzero(codes == jf.RESULTS.nonfinite)
+    bad = np.flatnonzero(codes == jf.RESULTS.solver_failed)
     assert bad.size >= 1 and np.sum(codes == 0) >= 8
     assert rc == 3
-    assert "FAILED samples" in text and f"nonfinite {bad.size}" in text
+    assert "FAILED samples" in text and f"solver_failed {bad.size}" in text
     assert ", ".join(map(str, bad)) in text
     assert np.all(np.isfinite(ds["final_roll_rate"].values[codes == 0]))
     # Isolation: replace the failing samples' inputs by a benign value and rerun the chunk.

@@ -203,6 +203,94 @@ def test_no_recompilation_across_chunks(table1_case):
     assert engine.trace_count() == before
 
 
+def _assert_outputs_equal(a, b):
+    for name in (
+        "final_state",
+        "final_xi",
+        "max_total_aoa",
+        "time_of_max_aoa",
+        "result",
+        "final_roll_rate",
+        "lock_in",
+        "stop_time",
+    ):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)))
+
+
+def test_threads_do_not_change_results(table1_case):
+    """A chunk split across threads (3 tiles of 64 into 2 parts: the second padded) gives
+    bitwise the single-thread results, per-sample parameters included."""
+    params = _resonance_config(table1_case).nondimensional()
+    n = 150
+    cma = params.Cma * (1 + 0.05 * jnp.sin(jnp.arange(n)))
+    params = eqx.tree_at(lambda p: p.Cma, params, cma)
+    init = _resolve(params, _samples(n, seed=60, k1_max=0.4))
+    settings = engine.EnsembleSettings(duration=6.0, tile=64, aoa_limit=0.5)
+    one = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=1)
+    res = np.asarray(one.result)
+    assert np.any(res == jf.RESULTS.diverged) and np.any(res == jf.RESULTS.successful)
+    for threads in (2, 3, 8):
+        _assert_outputs_equal(
+            one, engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=threads)
+        )
+    with pytest.raises(ValueError, match="threads"):
+        engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=0)
+
+
+@pytest.mark.skipif(not engine.COMPILER_OPTIONS, reason="no engine compiler options here")
+def test_vector_width_option_keeps_results(table1_case):
+    """The engine's 512-bit-vector compilation gives the default compilation's results:
+    states bitwise, the dense maximum of |ξ| to an ulp."""
+    params = _resonance_config(table1_case).nondimensional()
+    init = _resolve(params, _samples(64, seed=61, k1_max=0.4))
+    settings = engine.EnsembleSettings(duration=6.0)
+    fast = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=1)
+    params64 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), params)
+    default = eqx.filter_jit(engine._run_impl)(
+        engine.form_of(jf.CoupledYawRoll()), settings, params64, *init
+    )
+    np.testing.assert_array_equal(np.asarray(fast.final_state), np.asarray(default.final_state))
+    np.testing.assert_array_equal(np.asarray(fast.result), np.asarray(default.result))
+    np.testing.assert_allclose(fast.max_total_aoa, default.max_total_aoa, rtol=4e-16, atol=0)
+
+
+def test_stages_are_materialised_once(table1_case):
+    """Each right-hand-side evaluation of a step is computed once (behind a conditional),
+    not fused into and recomputed by every later stage: XLA's FLOP count of one DOP853
+    step stays near one evaluation per stage (it was ~17× that when fused)."""
+    from jaxflight._ensemble._integrators import DOP853, rk_step
+
+    params = _resonance_config(table1_case).nondimensional()
+    form = engine.form_of(jf.CoupledYawRoll())
+    y, const = form.init(params, *_resolve(params, _samples(256, seed=62)))
+    k = form.rhs(0.0, y, (params, const))
+
+    def flops(materialise):
+        def step(y, k, gate):
+            if materialise:
+                return rk_step(DOP853, form.rhs, 0.0, y, k, 1.0, (params, const), gate=gate)
+            # Reference: the same step fused by XLA (no conditionals).
+            from jaxflight._ensemble._integrators import _combine
+
+            ks = [k]
+            for i in range(1, DOP853.stages):
+                ks.append(form.rhs(0.0, _combine(y, 1.0, DOP853.a[i], ks), (params, const)))
+            return _combine(y, 1.0, DOP853.b, ks)
+
+        lowered = jax.jit(step).lower(y, k, jnp.asarray(True)).compile()
+        cost = lowered.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        return cost["flops"] / 256
+
+    one_rhs = jax.jit(lambda y: form.rhs(0.0, y, (params, const))).lower(y).compile()
+    c1 = one_rhs.cost_analysis()
+    c1 = (c1[0] if isinstance(c1, list) else c1)["flops"] / 256
+    materialised, fused = flops(True), flops(False)
+    # 11 evaluations plus the stage combinations (≤ 2 FLOP per tableau entry and real).
+    assert materialised < 11 * c1 + 2 * 66 * 10
+    assert fused > 3 * materialised
+
+
 @pytest.mark.parametrize("mode", ["reverse", "forward"])
 def test_gradient_of_mean_max_aoa_matches_finite_differences(mode, table1_case):
     """d mean(max α_T)/d C_ℓ0 (SI coefficient, through `nondimensional()`)."""

@@ -3,13 +3,14 @@
 The ensemble engine advances every sample with the same number of steps, so the step is a
 pure function of `(s, y, h)` with no controller: it vectorises over the sample axis with no
 lockstep penalty (the cost of batched adaptive stepping, NOTES.md). Zero tableau entries are
-skipped when tracing, so a sparse tableau costs only its non-zero terms.
+skipped when tracing, so a sparse tableau costs only its non-zero terms, and every
+right-hand-side evaluation is stored once (`materialised`) instead of being fused into,
+and recomputed by, each later stage.
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 
 class ButcherTableau(eqx.Module):
@@ -42,19 +43,6 @@ def _combine(y, h, coeffs, ks):
         return y_ + h * acc
 
     return jax.tree.map(leaf, y, *(k for _, k in terms))
-
-
-def rk_step(tableau: ButcherTableau, rhs, s, y, h, args):
-    """One explicit RK step `y(s) → y(s + h)` of `dy/ds = rhs(s, y, args)`.
-
-    `y` is a pytree of arrays sharing the sample axis; `s` and `h` broadcast against it
-    (per-sample step lengths are allowed).
-    """
-    ks = []
-    for i in range(tableau.stages):
-        yi = y if i == 0 else _combine(y, h, tableau.a[i], ks)
-        ks.append(rhs(s + tableau.c[i] * h, yi, args))
-    return _combine(y, h, tableau.b, ks)
 
 
 RK4 = ButcherTableau(
@@ -190,44 +178,39 @@ DOPRI5 = ButcherTableau(
 TABLEAUS = {"rk4": RK4, "dopri5": DOPRI5, "dop853": DOP853}
 
 
-def rk_step_fsal(tableau: ButcherTableau, rhs, s, y, k1, h, args, *, unroll: bool = False):
-    """One explicit RK step given `k1 = rhs(s, y)`; returns `(y(s+h), rhs(s+h, y(s+h)))`.
+def materialised(gate, f, x):
+    """`f(x)`, computed inside `lax.cond(gate, f, zeros, x)` so that XLA stores its result.
 
-    Carrying the end-point derivative costs nothing extra (it is the next step's first
-    stage) and gives the Hermite dense output used to track the maximum of |ξ| between
-    step points. With `unroll=False` the stages run in a `lax.fori_loop` (the right-hand
-    side is traced twice instead of once per stage: 12-stage methods compile in seconds
-    rather than tens of seconds); `unroll=True` traces every stage, skipping zero entries.
+    `gate` is a traced boolean scalar that is always True at run time. XLA-CPU fuses
+    elementwise producers into every consumer and duplicates them there: a Runge–Kutta step
+    written out in full became ~15 fusions of ~1,700 instructions each, every stage recomputed
+    by every later one (measured 24,000 FLOP per sample and step instead of ~1,400, 80–120 s
+    compilation). `lax.optimization_barrier` does not stop this (XLA-CPU removes barriers
+    before fusion); a conditional does: its operands and results are materialised buffers. One
+    conditional per right-hand-side evaluation costs ~1 µs per 1024-sample tile and gave
+    13,000 trajectories/s on the resonance-mc step against 5,000 fused (docs/ensemble-engine.md).
     """
-    if unroll:
-        ks = [k1]
-        for i in range(1, tableau.stages):
-            yi = _combine(y, h, tableau.a[i], ks)
-            # The barrier materialises each stage: without it XLA-CPU fuses the whole
-            # step into its consumers, recomputing stages (slow to compile and to run).
-            ks.append(jax.lax.optimization_barrier(rhs(s + tableau.c[i] * h, yi, args)))
-        y_new = _combine(y, h, tableau.b, ks)
-    else:
-        n = tableau.stages
-        a = np.zeros((n, n))
-        for i, row in enumerate(tableau.a):
-            a[i, : len(row)] = row
-        b = np.asarray(tableau.b)
-        c = np.asarray(tableau.c)
-        ks0 = jax.tree.map(lambda k: jnp.zeros((n,) + k.shape, k.dtype).at[0].set(k), k1)
+    shapes = jax.eval_shape(f, x)
 
-        def body(i, ks):
-            ai = jnp.asarray(a, dtype=jnp.real(h).dtype)[i]
-            yi = jax.tree.map(lambda y_, k_: y_ + h * _dot(ai, k_), y, ks)
-            ki = rhs(s + jnp.asarray(c, dtype=jnp.real(h).dtype)[i] * h, yi, args)
-            return jax.tree.map(lambda kk, k_: kk.at[i].set(k_), ks, ki)
+    def zeros(_):
+        return jax.tree.map(lambda sd: jnp.zeros(sd.shape, sd.dtype), shapes)
 
-        ks = jax.lax.fori_loop(1, n, body, ks0)
-        bb = jnp.asarray(b, dtype=jnp.real(h).dtype)
-        y_new = jax.tree.map(lambda y_, k_: y_ + h * _dot(bb, k_), y, ks)
-    return y_new, rhs(s + h, y_new, args)
+    return jax.lax.cond(gate, f, zeros, x)
 
 
-def _dot(coeffs, stacked):
-    """`Σ_j coeffs[j] stacked[j]` over the leading stage axis."""
-    return jnp.sum(coeffs.reshape((-1,) + (1,) * (stacked.ndim - 1)) * stacked, axis=0)
+def rk_step(tableau: ButcherTableau, rhs, s, y, k1, h, args, *, gate):
+    """One explicit RK step `y(s) → y(s + h)` of `dy/ds = rhs(s, y, args)`, given the first
+    stage `k1 = rhs(s, y, args)`.
+
+    The caller carries `k1` (first-same-as-last: the end-point derivative of one step is the
+    next step's first stage, and it gives the Hermite dense output of |ξ|). Every stage is
+    traced, zero tableau entries skipped; each right-hand-side evaluation is
+    [`materialised`][] behind `gate` (a traced boolean, True at run time). `y` is a pytree
+    of arrays sharing the sample axis; `s`, `h` broadcast against it.
+    """
+    ks = [k1]
+    for i in range(1, tableau.stages):
+        yi = _combine(y, h, tableau.a[i], ks)
+        si = s + tableau.c[i] * h
+        ks.append(materialised(gate, lambda v, si=si: rhs(si, v, args), yi))
+    return _combine(y, h, tableau.b, ks)

@@ -10,6 +10,7 @@ tail of the last one is padded with the next global indices and discarded), so o
 compilation serves the whole run.
 """
 
+import concurrent.futures
 import dataclasses
 import hashlib
 import json
@@ -195,6 +196,9 @@ class _Prepared:
 
 _PREPARED: dict[str, _Prepared] = {}
 _COMPILED: dict[tuple, Any] = {}
+# Runs the chunk in flight (its engine threads are its own), so that the driver writes the
+# previous chunk meanwhile.
+_BACKGROUND = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="jaxflight-chunk")
 
 
 def prepare(job: EnsembleJob, *, enable_x64: bool = False) -> _Prepared:
@@ -228,29 +232,53 @@ def prepare(job: EnsembleJob, *, enable_x64: bool = False) -> _Prepared:
     return got
 
 
-def chunk_function(prep: _Prepared):
-    """`f(seed, indices) -> (draws, ChunkOutputs)`: sampling, inputs and the engine."""
-    from .engine import run_chunk
+def inputs_function(prep: _Prepared):
+    """`g(seed, indices) -> (draws, inputs)`: the chunk's sampled values and the engine's
+    inputs `(params, ξ₀, ξ'₀, φ₀, p̄₀)`."""
 
-    def f(seed, indices):
+    def g(seed, indices):
         draws = draw(prep.dispersion, seed, indices, dtype=prep.dtype)
         inputs = apply_samples(prep.case, draws, n=indices.shape[0])
         inputs = jax.tree.map(
             lambda x: x.astype(prep.dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, inputs
         )
-        return draws, run_chunk(prep.model, *inputs, prep.settings)
+        return draws, inputs
+
+    return g
+
+
+def chunk_function(prep: _Prepared, *, threads: int | None = None):
+    """`f(seed, indices) -> (draws, ChunkOutputs)`: sampling, inputs and the engine.
+
+    Traceable (used under `jit`/`shard_map`, where the engine runs on one thread);
+    called eagerly with `threads`, the engine splits the chunk across CPU threads.
+    """
+    from .engine import run_chunk
+
+    g = inputs_function(prep)
+
+    def f(seed, indices):
+        draws, inputs = g(seed, indices)
+        return draws, run_chunk(prep.model, *inputs, prep.settings, threads=threads)
 
     return f
 
 
-def _compiled(job: EnsembleJob, devices):
-    key = (job.compile_key, None if devices is None else tuple(d.id for d in devices))
+def _compiled(job: EnsembleJob, devices, threads=None):
+    from .engine import COMPILER_OPTIONS, run_chunk
+
+    key = (job.compile_key, None if devices is None else tuple(d.id for d in devices), threads)
     fn = _COMPILED.get(key)
     if fn is None:
         prep = prepare(job)
-        f = chunk_function(prep)
         if devices is None:
-            fn = jax.jit(f)
+            # Sampling jitted; the engine called eagerly, so it can use several threads.
+            g = jax.jit(inputs_function(prep))
+
+            def fn(seed, indices):
+                draws, inputs = g(seed, indices)
+                return draws, run_chunk(prep.model, *inputs, prep.settings, threads=threads)
+
         else:
             from jax.sharding import AxisType, PartitionSpec as P
 
@@ -259,12 +287,13 @@ def _compiled(job: EnsembleJob, devices):
             )
             fn = jax.jit(
                 jax.shard_map(
-                    f,
+                    chunk_function(prep),
                     mesh=mesh,
                     in_specs=(P(), P("sample")),
                     out_specs=P("sample"),
                     check_vma=False,
-                )
+                ),
+                compiler_options=COMPILER_OPTIONS,
             )
         _COMPILED[key] = fn
     return fn
@@ -275,23 +304,28 @@ def padded_size(job: EnsembleJob, n_devices: int = 1) -> int:
     return -(-job.chunk_size // n_devices) * n_devices
 
 
-def launch_chunk(job: EnsembleJob, index: int, *, devices=None):
-    """Dispatch chunk `index` (asynchronously: JAX returns before the work is done).
+def launch_chunk(job: EnsembleJob, index: int, *, devices=None, threads: int | None = None):
+    """Start chunk `index` in the background and return a handle for [`collect_chunk`].
 
-    **Returns:** a handle for [`collect_chunk`].
+    `devices`: `None` (JAX's default device; the engine uses `threads` CPU threads,
+    default all cores) or a sequence of local devices to shard the samples across.
     """
     if not 0 <= index < job.n_chunks:
         raise ValueError(f"chunk index {index} outside [0, {job.n_chunks}).")
     start, _ = job.chunk_range(index)
-    fn = _compiled(job, devices)
+    fn = _compiled(job, devices, threads)
     size = padded_size(job, 1 if devices is None else len(devices))
     indices = np.arange(start, start + size, dtype=np.uint32)
-    return index, fn(jnp.asarray(job.seed, dtype=jnp.uint32), jnp.asarray(indices))
+    args = (jnp.asarray(job.seed, dtype=jnp.uint32), jnp.asarray(indices))
+    if devices is not None:
+        return index, fn(*args)  # asynchronous dispatch
+    return index, _BACKGROUND.submit(fn, *args)
 
 
 def collect_chunk(job: EnsembleJob, handle) -> dict[str, np.ndarray]:
     """Wait for a launched chunk and return `{variable: numpy array}` for its samples."""
-    index, (draws, out) = handle
+    index, result = handle
+    draws, out = result.result() if isinstance(result, concurrent.futures.Future) else result
     start, stop = job.chunk_range(index)
     n = stop - start
     arrays = {k: np.asarray(v)[:n] for k, v in draws.items()}
@@ -318,7 +352,9 @@ def collect_chunk(job: EnsembleJob, handle) -> dict[str, np.ndarray]:
     return arrays
 
 
-def compute_chunk(job: EnsembleJob, index: int, *, devices=None) -> dict[str, np.ndarray]:
+def compute_chunk(
+    job: EnsembleJob, index: int, *, devices=None, threads: int | None = None
+) -> dict[str, np.ndarray]:
     """Compute chunk `index` of `job`; returns `{variable: numpy array}` for its samples.
 
     **Arguments:**
@@ -327,10 +363,11 @@ def compute_chunk(job: EnsembleJob, index: int, *, devices=None) -> dict[str, np
     - `index`: chunk number, `0 ≤ index < job.n_chunks`.
     - `devices`: `None` to run on the default device, or a sequence of local devices to
       shard the chunk's samples across (`shard_map`).
+    - `threads`: CPU threads for the engine on the default device (default: all cores).
 
     Inputs appear under their case keys; outputs as in `output.OUTPUT_VARIABLES`.
     """
-    return collect_chunk(job, launch_chunk(job, index, devices=devices))
+    return collect_chunk(job, launch_chunk(job, index, devices=devices, threads=threads))
 
 
 # --- the run ------------------------------------------------------------------------------

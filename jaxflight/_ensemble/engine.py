@@ -19,7 +19,9 @@ Design (measurements in `docs/ensemble-engine.md` and `benchmarks/resonance_mc.p
   one state per segment instead of one per step.
 """
 
+import concurrent.futures
 import math
+import os
 import threading
 
 import equinox as eqx
@@ -31,7 +33,7 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 from .._models import AbstractModel
 from .._parameters import NondimensionalParameters
 from .._results import RESULTS
-from ._integrators import TABLEAUS, rk_step_fsal
+from ._integrators import TABLEAUS, materialised, rk_step
 from .engine_forms import form_of
 
 #: Default fixed step (s of flight) per method: the largest step meeting the accuracy target
@@ -43,10 +45,43 @@ DEFAULT_DT = {
     "dop853-phasor": 8.0e-2,
 }
 METHODS = tuple(DEFAULT_DT)
+#: A step that changes | |z|² − 1 | of a unit phasor by more than this is numerically
+#: unstable (the sample stops with `RESULTS.solver_failed`). The RK error in |z| is
+#: O((p̄h)^{p+1}): at most 1.5e-6 per step (DOP853, dt 0.08 s), 5.5e-7 (Dopri5, 0.02 s),
+#: 6.4e-8 (RK4, 0.008 s) on 1024 non-diverging resonance-mc samples; an unstable step
+#: grows it by orders of magnitude per step.
+PHASOR_DRIFT_LIMIT = 1e-2
 DTYPES = ("float64", "float32")
 
+_LANES = 16  # samples per SIMD lane group (8 float64 in AVX-512, with margin)
 _TRACES = {"run_chunk": 0}
 _LOCK = threading.Lock()
+_WARM: set = set()  # call signatures already compiled (see `_run_threaded`)
+
+
+def _has_avx512() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return any(line.startswith("flags") and " avx512f" in line for line in f)
+    except OSError:
+        return False
+
+
+#: XLA compiler options for the engine's computations: 512-bit vectors on CPUs with AVX-512
+#: (XLA-CPU prefers 256-bit by default). Measured 1.7× faster on the resonance-mc step
+#: (22,600 vs 13,300 trajectories/s per thread, docs/ensemble-engine.md); elementwise code
+#: only, so results are unchanged (tested bit-identical). Callers that `jit` around
+#: [`run_chunk`][] pass these to their own `jax.jit(..., compiler_options=...)`.
+COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512} if _has_avx512() else {}
+
+
+def default_threads() -> int:
+    """CPU cores this process may use (`os.sched_getaffinity`): [`run_chunk`][]'s default
+    number of threads."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def trace_count() -> int:
@@ -91,8 +126,6 @@ class EnsembleSettings(eqx.Module):
     - `segment`: steps per rematerialised segment for reverse-mode gradients (default
       `history_every`, else ≈ √n). Memory for reverse mode scales as `n/segment + segment`
       states per sample.
-    - `unroll`: trace every RK stage instead of looping over stages (slower to compile and,
-      on XLA-CPU, to run; kept for experiments).
     - `tile`: samples integrated together (default 1024); a larger chunk runs tile after
       tile so the stage arrays stay in cache. `None`: the whole chunk at once.
     """
@@ -107,7 +140,6 @@ class EnsembleSettings(eqx.Module):
     dtype: str = eqx.field(default="float64", static=True)
     aoa_substeps: int = eqx.field(default=8, static=True)
     segment: int | None = eqx.field(default=None, static=True)
-    unroll: bool = eqx.field(default=False, static=True)
     tile: int | None = eqx.field(default=1024, static=True)
 
     def __check_init__(self):
@@ -171,7 +203,9 @@ class ChunkOutputs(eqx.Module):
     - `lock_in`: roll lock-in flag (definition in [`EnsembleSettings`][]).
     - `result`: [`jaxflight.RESULTS`][] codes: `successful`, `diverged` (|ξ| > aoa_limit;
       frozen at its last step point within the limit), `nonfinite` (frozen at the last
-      finite state).
+      finite state), `solver_failed` (the fixed step became numerically unstable — a unit
+      phasor's modulus jumped by more than `PHASOR_DRIFT_LIMIT` —, frozen at the last
+      stable state).
       Fixed steps never give `max_steps_reached`.
     - `stop_time`: time the sample stopped (the duration when successful), s; for a
       diverged sample the first (dense) point beyond `aoa_limit`, resolution step/aoa_substeps.
@@ -204,16 +238,16 @@ def _where(mask, new, old):
     return jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, old)
 
 
-@eqx.filter_jit
-def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
+def _run_impl(form, settings, params, xi0, dxi0, phi0, pbar0):
     with _LOCK:
         _TRACES["run_chunk"] += 1
     n = xi0.shape[0]
-    tile = settings.tile
-    if tile is None or n <= tile:
-        return _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0)
-    # Tiles run one after another, so the RK stages of one tile stay in cache; padding
-    # repeats sample 0 (discarded).
+    # Tiles run one after another, so the RK stages of one tile stay in cache. A tile is a
+    # whole number of SIMD lane groups: every sample then takes the same vectorised code
+    # path (a remainder loop may contract multiply-adds differently, changing the last bit),
+    # so results do not depend on a sample's position, the chunk size or the device count.
+    # Padding repeats sample 0 (discarded).
+    tile = _LANES * -(-min(settings.tile or n, n) // _LANES)
     n_tiles = -(-n // tile)
     pad = n_tiles * tile - n
 
@@ -231,8 +265,18 @@ def _run(form, settings, params, xi0, dxi0, phi0, pbar0):
         dyn_i, a, b, c, d = args
         return _run_tile(form, settings, eqx.combine(dyn_i, static), a, b, c, d)
 
-    out = jax.lax.map(one, (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0)))
+    args = (dyn, split(xi0), split(dxi0), split(phi0), split(pbar0))
+    if n_tiles == 1:
+        out = jax.tree.map(lambda x: x[None], one(jax.tree.map(lambda x: x[0], args)))
+    else:
+        out = jax.lax.map(one, args)
     return jax.tree.map(lambda x: x.reshape((n_tiles * tile,) + x.shape[2:])[:n], out)
+
+
+_run = eqx.filter_jit(_run_impl, compiler_options=COMPILER_OPTIONS)
+# Under a transformation (jit, grad, vmap) the caller's compilation options apply: JAX
+# accepts `compiler_options` on top-level jits only.
+_run_traced = eqx.filter_jit(_run_impl)
 
 
 def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
@@ -283,34 +327,35 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
     w01 = [-2 * t**3 + 3 * t**2 for t in theta]
     w11 = [t**3 - t**2 for t in theta]
 
-    def step(c, _):
-        s = c["n"] * h
-        active = c["active"]
-        y_in = form.safe(c["y"], active)
-        k_in = jax.tree.map(lambda k: jnp.where(active, k, jnp.zeros_like(k)), c["k"])
-        y_new, k_new = rk_step_fsal(
-            tableau, form.rhs, s, y_in, k_in, h, args, unroll=settings.unroll
-        )
-        y_new = form.renormalise(y_new)
-        s_new = s + h
-        xi, pbar = form.observe(y_new, const)
-        a2_end = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
-        points = []
+    def dense_a2(args_):
+        # |ξ|² at the interior points of the Hermite cubic on (ξ, ξ') at the step ends, then
+        # at the end point: one (m, N) array, each row computed once.
+        y_in, k_in, y_new, k_new = args_
+        xi = form.observe(y_new, const)[0]
+        rows = []
         if m > 1:
-            # |ξ| between step points from the Hermite cubic on (ξ, ξ') at both ends.
             xi0 = form.observe(y_in, const)[0]
             d0 = h * form.xi_rate(k_in, const)
             d1 = h * form.xi_rate(k_new, const)
             for j in range(m - 1):
                 xj = w00[j] * xi0 + w10[j] * d0 + w01[j] * xi + w11[j] * d1
-                points.append((jnp.real(xj) ** 2 + jnp.imag(xj) ** 2, s + theta[j] * h))
-        points.append((a2_end, s_new))
+                rows.append(jnp.real(xj) ** 2 + jnp.imag(xj) ** 2)
+        rows.append(jnp.real(xi) ** 2 + jnp.imag(xi) ** 2)
+        return jnp.stack(rows)
+
+    def events(args_):
+        # Divergence, finiteness and the dense maximum of |ξ| over one step. Materialised
+        # once (not fused into, and recomputed by, each of the ~15 carry updates).
+        s, a2_points, y_new, k_new, drift, active, a2max = args_
+        s_new = s + h
+        points = [(a2_points[j], s + theta[j] * h) for j in range(m - 1)]
+        points.append((a2_points[m - 1], s_new))
         # Scan the points in order up to the first beyond the limit. Past it the cubic
         # model can blow up within one long fixed step (|ξ| ~ 1e48 seen), so a diverged
         # sample reports max |ξ| = aoa_limit at the crossing: the motion left the model's
         # range and its true maximum is unknown.
         crossed = jnp.zeros_like(active)
-        a2, s_a2, s_cross = jnp.zeros_like(a2_end), s_new + zeros, s_new + zeros
+        a2, s_a2, s_cross = jnp.zeros_like(a2max), s_new + zeros, s_new + zeros
         for aj, sj in points:
             use = ~crossed
             hit = use & (aj > lim2)
@@ -322,20 +367,53 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
         finite = _all_finite(y_new) & _all_finite(k_new)
         ok = active & finite
         div = ok & crossed
-        bad = active & ~finite
+        # A unit phasor whose modulus moved by far more than the step's O(h^{p+1}) error:
+        # the fixed step is numerically unstable for this sample (e.g. a stiff roll mode).
+        # Flagged as a solver failure, not as a physical divergence of ξ (a crossing of
+        # the limit in the same step takes precedence).
+        unstable = ok & ~crossed & (drift >= PHASOR_DRIFT_LIMIT)
         a2 = jnp.where(div, lim2, a2)
-        s_a2 = jnp.where(div, s_cross, s_a2)
-        better = ok & (a2 > c["a2max"])
-        keep = ok & ~div  # a diverged sample keeps its last state within the limit
+        return dict(
+            keep=ok & ~div & ~unstable,  # a stopped sample keeps its last good state
+            div=div,
+            bad=active & ~finite,
+            unstable=unstable,
+            better=ok & ~unstable & (a2 > a2max),
+            a2=a2,
+            s_a2=jnp.where(div, s_cross, s_a2),
+            s_cross=s_cross,
+            outside=outside(form.observe(y_new, const)[1]),
+        )
+
+    def step(c, _):
+        s = c["n"] * h
+        active = c["active"]
+        # Always True; a traced predicate, so the conditionals stay (see `materialised`).
+        gate = c["n"] >= 0
+        y_in = form.safe(c["y"], active)
+        k_in = jax.tree.map(lambda k: jnp.where(active, k, jnp.zeros_like(k)), c["k"])
+        y_raw = rk_step(tableau, form.rhs, s, y_in, k_in, h, args, gate=gate)
+        y_new = form.renormalise(y_raw)
+        k_new = materialised(gate, lambda v: form.rhs(s + h, v, args), y_new)
+        a2_points = materialised(gate, dense_a2, (y_in, k_in, y_new, k_new))
+        e = materialised(
+            gate, events, (s, a2_points, y_new, k_new, form.phasor_drift(y_raw), active, c["a2max"])
+        )
+        keep, div, bad, unstable = e["keep"], e["div"], e["bad"], e["unstable"]
+        s_new = s + h
         c = dict(
             y=_where(keep, y_new, c["y"]),
             k=_where(keep, k_new, c["k"]),
             active=keep,
-            result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
-            s_stop=jnp.where(div, s_cross, jnp.where(bad, s_new, c["s_stop"])),
-            a2max=jnp.where(better, a2, c["a2max"]),
-            s_max=jnp.where(better, s_a2, c["s_max"]),
-            s_out=jnp.where(keep & outside(pbar), s_new, c["s_out"]),
+            result=jnp.select(
+                [div, bad, unstable],
+                [RESULTS.diverged, RESULTS.nonfinite, RESULTS.solver_failed],
+                c["result"],
+            ),
+            s_stop=jnp.where(div, e["s_cross"], jnp.where(bad | unstable, s_new, c["s_stop"])),
+            a2max=jnp.where(e["better"], e["a2"], c["a2max"]),
+            s_max=jnp.where(e["better"], e["s_a2"], c["s_max"]),
+            s_out=jnp.where(keep & e["outside"], s_new, c["s_out"]),
             n=c["n"] + 1,
         )
         return c, None
@@ -391,6 +469,8 @@ def run_chunk(
     roll_angle0: Float[ArrayLike, " N"],
     pbar0: Float[ArrayLike, " N"],
     settings: EnsembleSettings,
+    *,
+    threads: int | None = None,
 ) -> ChunkOutputs:
     """Integrate one chunk of `N` samples in lockstep and return per-sample summaries.
 
@@ -406,6 +486,12 @@ def run_chunk(
     - `roll_angle0`: φ₀, rad, `(N,)`. `pbar0`: p̄₀ = p d/V, `(N,)`.
       (These are what `initial.resolve(params)` returns.)
     - `settings`: [`EnsembleSettings`][].
+    - `threads`: CPU threads (default [`default_threads`][], the cores available). The
+      chunk's tiles are split into that many equal parts run concurrently; results do not
+      depend on it. Under a JAX transformation (`jit`, `vmap`, `grad`) the chunk runs as one
+      computation on one thread, compiled with the caller's options (pass
+      `compiler_options=COMPILER_OPTIONS` to an enclosing `jax.jit` for the engine's
+      vector width).
 
     Jitted internally: calls with the same model, settings, `N`, parameter shapes and
     dtypes reuse one compilation (no recompilation across chunks). Differentiable in
@@ -447,7 +533,66 @@ def run_chunk(
             )
         leaves[name] = leaf
     params = NondimensionalParameters(**leaves)
-    return _run(form, settings, params, xi0, dxi0_ds, roll_angle0, pbar0)
+    args = (form, settings, params, xi0, dxi0_ds, roll_angle0, pbar0)
+    if threads is None:
+        threads = default_threads()
+    if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
+        raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
+    n_tiles = -(-n // (settings.tile or n))
+    parts = min(threads, n_tiles)
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args))
+    if traced:
+        return _run_traced(*args)
+    if parts <= 1:
+        return _run(*args)
+    return _run_threaded(args, n, parts, -(-n_tiles // parts) * (settings.tile or n))
+
+
+def _signature(args):
+    leaves, treedef = jax.tree.flatten(args)
+    return treedef, tuple((x.shape, x.dtype) if hasattr(x, "shape") else x for x in leaves)
+
+
+def _run_threaded(args, n, parts, size):
+    """`_run` on `parts` slices of `size` samples (whole tiles), one thread each.
+
+    XLA-CPU runs one computation on one core, but computations launched from different
+    Python threads run concurrently (measured 1.9× on 2 cores, docs/ensemble-engine.md).
+    The samples are independent and every slice has the same shape (the last is padded
+    with copies of sample 0, discarded), so one compilation serves all and the results
+    do not depend on the split.
+    """
+    form, settings, params, *state = args
+    pad = parts * size - n
+
+    def padded(x):
+        if jnp.ndim(x) == 0:
+            return x
+        return jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
+
+    params = jax.tree.map(padded, params)
+    state = [padded(x) for x in state]
+
+    def part(i):
+        sl = slice(i * size, (i + 1) * size)
+        p = jax.tree.map(lambda x: x if jnp.ndim(x) == 0 else x[sl], params)
+        return jax.block_until_ready(_run(form, settings, p, *(x[sl] for x in state)))
+
+    # The first call of a signature compiles; running it alone keeps concurrent threads
+    # from compiling the same program twice.
+    sig = _signature((form, settings, params, size))
+    with _LOCK:
+        first = sig not in _WARM
+    outs = {}
+    if first:
+        outs[0] = part(0)
+        with _LOCK:
+            _WARM.add(sig)
+    rest = [i for i in range(parts) if i not in outs]
+    with concurrent.futures.ThreadPoolExecutor(len(rest)) as pool:
+        outs.update(zip(rest, pool.map(part, rest)))
+    ordered = [outs[i] for i in range(parts)]
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *ordered)
 
 
 def bytes_per_sample(model: AbstractModel, settings: EnsembleSettings) -> int:

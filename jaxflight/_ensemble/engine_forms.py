@@ -35,6 +35,15 @@ def _renorm(z):
     return z * (1.5 - 0.5 * r2)
 
 
+def _drift(*phasors):
+    """max over the phasors of | |z|² − 1 | (zero for the exact solution)."""
+    out = None
+    for z in phasors:
+        d = jnp.abs(jnp.real(z) ** 2 + jnp.imag(z) ** 2 - 1.0)
+        out = d if out is None else jnp.maximum(out, d)
+    return out
+
+
 def _phasor(angle):
     return jnp.exp(1j * angle)
 
@@ -53,6 +62,11 @@ class AbstractForm(eqx.Module):
     @abc.abstractmethod
     def renormalise(self, y):
         """Phasors pulled back to unit modulus."""
+
+    @abc.abstractmethod
+    def phasor_drift(self, y):
+        """max | |z|² − 1 | over the phasors of `y` before [`renormalise`][]: a step that
+        moves it by more than `O(h^{p+1})` is numerically unstable."""
 
     @abc.abstractmethod
     def observe(self, y, const):
@@ -105,6 +119,9 @@ class YawRollForm(AbstractForm):
         xi, mu, z, phi, pbar = y
         return (xi, mu, _renorm(z), phi, pbar)
 
+    def phasor_drift(self, y):
+        return _drift(y[2])
+
     def observe(self, y, const):
         return y[0], y[4]
 
@@ -150,6 +167,9 @@ class InducedRollForm(AbstractForm):
     def renormalise(self, y):
         e1, e2, psi1, psi2, z, phi, pbar = y
         return (_renorm(e1), _renorm(e2), psi1, psi2, _renorm(z), phi, pbar)
+
+    def phasor_drift(self, y):
+        return _drift(y[0], y[1], y[4])
 
     def observe(self, y, const):
         k1, k2 = const

@@ -13,6 +13,7 @@ are identical whichever runs them.
 """
 
 import abc
+import functools
 import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
@@ -60,7 +61,7 @@ def _with_retries(fn, job, index, retries, **kw):
             _log.warning("chunk %d failed (%s); retrying", index, e)
 
 
-def _pipelined(job, indices, retries, devices):
+def _pipelined(job, indices, retries, devices, threads=None):
     # Dispatch chunk i+1 before collecting chunk i: the device computes while the driver
     # converts and writes the previous chunk (two chunks in flight at most).
     pending = None
@@ -68,7 +69,7 @@ def _pipelined(job, indices, retries, devices):
         handle = None
         if index is not None:
             try:
-                handle = launch_chunk(job, index, devices=devices)
+                handle = launch_chunk(job, index, devices=devices, threads=threads)
             except Exception:
                 handle = None  # retried synchronously below
         if pending is not None:
@@ -81,15 +82,17 @@ def _pipelined(job, indices, retries, devices):
                 if retries == 0:
                     raise _chunk_error(job, p_index, 1, e) from e
                 _log.warning("chunk %d failed (%s); retrying", p_index, e)
-                arrays = _with_retries(compute_chunk, job, p_index, retries - 1, devices=devices)
+                arrays = _with_retries(
+                    compute_chunk, job, p_index, retries - 1, devices=devices, threads=threads
+                )
             yield p_index, arrays
         pending = None if index is None else (index, handle)
 
 
 class LocalExecutor(AbstractExecutor):
-    """Chunks one after another on JAX's default device.
+    """Chunks one after another on JAX's default device, each split across CPU threads.
 
-    The next chunk is dispatched before the previous one is written, so writing overlaps
+    The next chunk starts before the previous one is written, so writing overlaps
     computing (at most two chunks in memory).
 
     **Arguments:**
@@ -97,15 +100,22 @@ class LocalExecutor(AbstractExecutor):
     - `retries`: how many times a chunk that raises is tried again (default 1).
     - `task`: the chunk function `(job, index) -> arrays` (default
       [`compute_chunk`], pipelined; a custom task runs synchronously — for testing).
+    - `threads`: CPU threads for the engine (default: the cores available, see
+      `engine.default_threads`); per-sample results do not depend on it.
     """
 
-    def __init__(self, *, retries: int = 1, task: Callable | None = None):
+    def __init__(
+        self, *, retries: int = 1, task: Callable | None = None, threads: int | None = None
+    ):
+        if threads is not None and not (isinstance(threads, int) and threads >= 1):
+            raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
         self.retries = retries
         self.task = task
+        self.threads = threads
 
     def map_chunks(self, job, indices):
         if self.task is None:
-            yield from _pipelined(job, indices, self.retries, None)
+            yield from _pipelined(job, indices, self.retries, None, self.threads)
             return
         for index in indices:
             yield index, _with_retries(self.task, job, index, self.retries)
@@ -148,7 +158,8 @@ class DaskExecutor(AbstractExecutor):
       n_workers=n_workers, threads_per_worker=1)`, closed by `close()`.
     - `retries`: how many times Dask reruns a task that raised (worker deaths are
       rescheduled by the scheduler itself, up to its `allowed-failures`).
-    - `task`: the chunk function `(job, index) -> arrays` (default [`compute_chunk`]).
+    - `task`: the chunk function `(job, index) -> arrays` (default [`compute_chunk`] with
+      one engine thread per task: a worker runs as many chunks at once as it has threads).
 
     Workers need jaxflight importable; each compiles the chunk function once per job.
     Results come back to the client, so no shared file system is needed.
@@ -181,7 +192,7 @@ class DaskExecutor(AbstractExecutor):
             self._owned.insert(0, client)
         self.client = client
         self.retries = retries
-        self.task = compute_chunk if task is None else task
+        self.task = functools.partial(compute_chunk, threads=1) if task is None else task
 
     def map_chunks(self, job, indices):
         from distributed import as_completed

@@ -1,7 +1,7 @@
 """`jaxflight mc`: Monte Carlo dispersion study of a case file.
 
     jaxflight mc CASE.toml --samples N --seed S --out results.nc [--chunk C]
-                 [--executor local|sharded|dask] [--resume]
+                 [--executor local|sharded|dask] [--threads T] [--resume]
 
 The dispersion is the case's `[dispersion]` table. Chunks are written to
 `results.chunks/` as they finish and merged into `results.nc`; `--resume` continues an
@@ -34,6 +34,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         choices=("local", "sharded", "dask"),
         default="local",
         help="local (default), sharded across local devices, or a Dask cluster",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="CPU threads of the local executor (default: all cores available)",
     )
     p.add_argument("--scheduler", help="Dask scheduler address (default: a local 2-worker cluster)")
     p.add_argument("--workers", type=int, default=None, help="workers of the local Dask cluster")
@@ -75,7 +81,7 @@ def _executor(args):
         return DaskExecutor(address=args.scheduler, n_workers=args.workers)
     if args.executor == "sharded":
         return ShardedExecutor()
-    return LocalExecutor()
+    return LocalExecutor(threads=args.threads)
 
 
 def run(args) -> int:
@@ -92,6 +98,8 @@ def run(args) -> int:
                 'k1 = {dist = "uniform", low = 0.02, high = 0.4}.'
             )
         settings = _settings(case, args)
+        if args.threads is not None and args.threads < 1:
+            raise ValueError(f"--threads must be a positive integer, got {args.threads}.")
     except (ValueError, TypeError) as e:
         print(f"jaxflight mc: error: {e}", file=sys.stderr)
         return 2

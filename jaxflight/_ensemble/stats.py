@@ -375,7 +375,7 @@ def mean_max_aoa(out) -> jax.Array:
     return jnp.mean(out.max_total_aoa)
 
 
-def statistic_function(
+def _statistic(
     case,
     statistic: Callable = mean_max_aoa,
     wrt: Sequence[str] = ("Cl0",),
@@ -386,14 +386,7 @@ def statistic_function(
     settings=None,
     model: str | None = None,
 ):
-    """An ensemble statistic as a jitted function of nominal case values.
-
-    **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
-    the study (fixed draws) with the keys of `wrt` set to the given values, and `x0` holds
-    their nominal values (arrays). Differentiate `f` with `jax.grad` / `jax.jacfwd`, or
-    evaluate it at perturbed values (finite differences). Arguments as for
-    [`statistic_gradient`].
-    """
+    """(Unjitted) `f` and `x0` of [`statistic_function`][]."""
     from .dispersion import DISPERSIBLE_KEYS
     from .driver import make_job, prepare
     from .engine import run_chunk
@@ -424,12 +417,45 @@ def statistic_function(
     x0 = {k: jnp.asarray(float(nominal_value(prep.case, k)), dtype) for k in wrt}
     draws = draw(prep.dispersion, job.seed, jnp.arange(n_samples, dtype=jnp.uint32), dtype=dtype)
 
-    @jax.jit
     def f(x):
         inputs = apply_samples(prep.case, {**draws, **x}, n=n_samples)
         return statistic(run_chunk(prep.model, *inputs, prep.settings))
 
     return f, x0
+
+
+def statistic_function(
+    case,
+    statistic: Callable = mean_max_aoa,
+    wrt: Sequence[str] = ("Cl0",),
+    *,
+    n_samples: int,
+    seed: int,
+    dispersion=None,
+    settings=None,
+    model: str | None = None,
+):
+    """An ensemble statistic as a jitted function of nominal case values.
+
+    **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
+    the study (fixed draws) with the keys of `wrt` set to the given values, and `x0` holds
+    their nominal values (arrays). Differentiate `f` with `jax.grad` / `jax.jacfwd`, or
+    evaluate it at perturbed values (finite differences). Arguments as for
+    [`statistic_gradient`].
+    """
+    from .engine import COMPILER_OPTIONS
+
+    f, x0 = _statistic(
+        case,
+        statistic,
+        wrt,
+        n_samples=n_samples,
+        seed=seed,
+        dispersion=dispersion,
+        settings=settings,
+        model=model,
+    )
+    return jax.jit(f, compiler_options=COMPILER_OPTIONS), x0
 
 
 def statistic_gradient(
@@ -467,7 +493,9 @@ def statistic_gradient(
     """
     if mode not in ("reverse", "forward"):
         raise ValueError(f"`mode` must be 'reverse' or 'forward', got {mode!r}.")
-    f, x0 = statistic_function(
+    from .engine import COMPILER_OPTIONS
+
+    raw, x0 = _statistic(
         case,
         statistic,
         wrt,
@@ -478,10 +506,11 @@ def statistic_gradient(
         model=model,
     )
     if mode == "reverse":
-        value, grad = jax.value_and_grad(f)(x0)
+        value, grad = jax.jit(jax.value_and_grad(raw), compiler_options=COMPILER_OPTIONS)(x0)
     else:
-        value, tangent = jax.jit(lambda x: (f(x), jax.jacfwd(f)(x)))(x0)
-        grad = tangent
+        value, grad = jax.jit(
+            lambda x: (raw(x), jax.jacfwd(raw)(x)), compiler_options=COMPILER_OPTIONS
+        )(x0)
     return float(value), {k: float(v) for k, v in grad.items()}
 
 
