@@ -239,10 +239,10 @@ BAD_CASE = CASE_TEXT.replace(
 
 
 def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
-    """Unstable parameters (tiny Ix: the fixed RK4 step is unstable in roll) make the
-    integration fail (the roll phasor's modulus blows up: `solver_failed`); the samples are
-    kept, flagged, counted and listed, exit status 3, and the other samples' results are
-    bitwise those they have without them. (NaN states: test_ensemble_engine.)"""
+    """Unstable parameters (tiny Ix: the fixed RK4 step is outside the method's stability
+    region for the roll-damping mode) cannot be integrated (`solver_failed`); the samples
+    are kept, flagged, counted and listed, exit status 3, and the other samples' results
+    are bitwise those they have without them. (NaN states: test_ensemble_engine.)"""
     case_file = tmp_path / "bad.toml"
     case_file.write_text(BAD_CASE)
     out = tmp_path / "bad.nc"

@@ -190,6 +190,30 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
     assert not np.any(np.asarray(out.lock_in[4:]))
 
 
+@pytest.mark.parametrize("method", ["rk4-phasor", "dop853-phasor"])
+def test_unstable_step_flagged_from_stability_function(method, table1_case):
+    """A sample whose roll-damping mode σ = k_a⁻² C*_ℓp + C*_D puts hσ just outside the
+    method's real stability interval (RK4: 2.785, from its stability polynomial) is not
+    integrated (`solver_failed`, stop time 0); just inside, it runs to the end."""
+    from jaxflight._ensemble._integrators import TABLEAUS
+
+    tableau = TABLEAUS[method.removesuffix("-phasor")]
+    coeffs = np.asarray(tableau.stability_polynomial())
+    xs = np.linspace(0.0, 10.0, 100_001)
+    boundary = xs[np.argmax(np.abs(np.polyval(coeffs[::-1], -xs)) > 1.0)]
+    if method == "rk4-phasor":
+        assert abs(boundary - 2.7853) < 1e-3  # the textbook value
+    params = _resonance_config(table1_case).nondimensional()
+    settings = engine.EnsembleSettings(duration=1.0, method=method)
+    h = float(params.arclength_of(1.0)) / settings.num_steps
+    # k_a⁻² (per sample) giving h|σ| = 0.97 and 1.03 × the boundary (C*_D ≪ k_a⁻² C*_ℓp).
+    ka2 = (np.array([0.97, 1.03]) * boundary / h + params.CD) / -params.Clp
+    p2 = eqx.tree_at(lambda p: p.ka2, params, jnp.asarray(ka2))
+    out = engine.run_chunk(jf.CoupledYawRoll(), p2, *_resolve(p2, _samples(2, seed=7)), settings)
+    assert np.asarray(out.result).tolist() == [jf.RESULTS.successful, jf.RESULTS.solver_failed]
+    assert float(out.stop_time[1]) == 0.0 and float(out.stop_time[0]) == pytest.approx(1.0)
+
+
 def test_no_recompilation_across_chunks(table1_case):
     params = _resonance_config(table1_case).nondimensional()
     settings = engine.EnsembleSettings(duration=0.5)

@@ -11,6 +11,7 @@ and recomputed by, each later stage.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 class ButcherTableau(eqx.Module):
@@ -28,6 +29,20 @@ class ButcherTableau(eqx.Module):
     def stages(self) -> int:
         """Right-hand-side evaluations per step."""
         return len(self.b)
+
+    def stability_polynomial(self) -> tuple[float, ...]:
+        """Coefficients `c_k` (k = 0..s) of the stability function `R(z) = Σ c_k z^k`:
+        one step of `y' = σy` multiplies `y` by `R(hσ)` (`c_k = bᵀA^{k−1}𝟙`, `c_0 = 1`)."""
+        n = self.stages
+        a = np.zeros((n, n))
+        for i, row in enumerate(self.a):
+            a[i, : len(row)] = row
+        b = np.asarray(self.b)
+        coeffs, v = [1.0], np.ones(n)
+        for _ in range(n):
+            coeffs.append(float(b @ v))
+            v = a @ v
+        return tuple(coeffs)
 
 
 def _combine(y, h, coeffs, ks):

@@ -45,12 +45,6 @@ DEFAULT_DT = {
     "dop853-phasor": 8.0e-2,
 }
 METHODS = tuple(DEFAULT_DT)
-#: A step that changes | |z|² − 1 | of a unit phasor by more than this is numerically
-#: unstable (the sample stops with `RESULTS.solver_failed`). The RK error in |z| is
-#: O((p̄h)^{p+1}): at most 1.5e-6 per step (DOP853, dt 0.08 s), 5.5e-7 (Dopri5, 0.02 s),
-#: 6.4e-8 (RK4, 0.008 s) on 1024 non-diverging resonance-mc samples; an unstable step
-#: grows it by orders of magnitude per step.
-PHASOR_DRIFT_LIMIT = 1e-2
 DTYPES = ("float64", "float32")
 
 _LANES = 16  # samples per SIMD lane group (8 float64 in AVX-512, with margin)
@@ -203,9 +197,8 @@ class ChunkOutputs(eqx.Module):
     - `lock_in`: roll lock-in flag (definition in [`EnsembleSettings`][]).
     - `result`: [`jaxflight.RESULTS`][] codes: `successful`, `diverged` (|ξ| > aoa_limit;
       frozen at its last step point within the limit), `nonfinite` (frozen at the last
-      finite state), `solver_failed` (the fixed step became numerically unstable — a unit
-      phasor's modulus jumped by more than `PHASOR_DRIFT_LIMIT` —, frozen at the last
-      stable state).
+      finite state), `solver_failed` (not integrated: the fixed step is unstable for the
+      sample's linearised modes, e.g. a stiff roll-damping mode; stop time 0).
       Fixed steps never give `max_steps_reached`.
     - `stop_time`: time the sample stopped (the duration when successful), s; for a
       diverged sample the first (dense) point beyond `aoa_limit`, resolution step/aoa_substeps.
@@ -232,6 +225,23 @@ def _all_finite(y):
     for leaf in jax.tree.leaves(y):
         acc = acc + (jnp.real(leaf) + jnp.imag(leaf) if jnp.iscomplexobj(leaf) else leaf)
     return jnp.isfinite(acc)
+
+
+def _step_unstable(tableau, modes, h):
+    """True where the fixed step amplifies a decaying linear mode: `|R(hσ)| > 1 + 1e-3`
+    with `Re σ < 0`, `R` the method's stability function (e.g. a stiff roll-damping mode
+    `σ = k_a⁻² C*_ℓp` with a tiny I_x). Such a sample cannot be integrated with this step.
+    (An accurate step has |R(hσ)| ≈ e^{h Re σ} < 1; the margin keeps truncation error on a
+    nearly undamped mode from being mistaken for instability.)"""
+    coeffs = tableau.stability_polynomial()
+    out = jnp.zeros(jnp.shape(h), bool)
+    for sigma in modes:
+        z = h * sigma
+        r = jnp.zeros_like(z)
+        for c in reversed(coeffs):  # Horner
+            r = r * z + c
+        out = out | ((jnp.real(sigma) < 0) & (jnp.abs(r) > 1.0 + 1e-3))
+    return out
 
 
 def _where(mask, new, old):
@@ -303,14 +313,17 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
     a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
     finite = _all_finite(y)
     diverged = finite & (a2 > lim2)
-    result = jnp.where(
-        finite, jnp.where(diverged, RESULTS.diverged, RESULTS.successful), RESULTS.nonfinite
+    unstable = finite & ~diverged & _step_unstable(tableau, form.linear_modes(params, pbar), h)
+    result = jnp.select(
+        [~finite, diverged, unstable],
+        [RESULTS.nonfinite, RESULTS.diverged, RESULTS.solver_failed],
+        RESULTS.successful,
     ).astype(jnp.int32)
     k = form.rhs(zeros, y, args)
     carry0 = dict(
         y=y,
         k=jax.tree.map(lambda a: jnp.where(finite, a, jnp.zeros_like(a)), k),
-        active=finite & ~diverged,
+        active=finite & ~diverged & ~unstable,
         result=result,
         s_stop=zeros,
         a2max=jnp.where(finite, a2, 0.0),
@@ -346,7 +359,7 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
     def events(args_):
         # Divergence, finiteness and the dense maximum of |ξ| over one step. Materialised
         # once (not fused into, and recomputed by, each of the ~15 carry updates).
-        s, a2_points, y_new, k_new, drift, active, a2max = args_
+        s, a2_points, y_new, k_new, active, a2max = args_
         s_new = s + h
         points = [(a2_points[j], s + theta[j] * h) for j in range(m - 1)]
         points.append((a2_points[m - 1], s_new))
@@ -367,18 +380,12 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
         finite = _all_finite(y_new) & _all_finite(k_new)
         ok = active & finite
         div = ok & crossed
-        # A unit phasor whose modulus moved by far more than the step's O(h^{p+1}) error:
-        # the fixed step is numerically unstable for this sample (e.g. a stiff roll mode).
-        # Flagged as a solver failure, not as a physical divergence of ξ (a crossing of
-        # the limit in the same step takes precedence).
-        unstable = ok & ~crossed & (drift >= PHASOR_DRIFT_LIMIT)
         a2 = jnp.where(div, lim2, a2)
         return dict(
-            keep=ok & ~div & ~unstable,  # a stopped sample keeps its last good state
+            keep=ok & ~div,  # a diverged sample keeps its last state within the limit
             div=div,
             bad=active & ~finite,
-            unstable=unstable,
-            better=ok & ~unstable & (a2 > a2max),
+            better=ok & (a2 > a2max),
             a2=a2,
             s_a2=jnp.where(div, s_cross, s_a2),
             s_cross=s_cross,
@@ -392,25 +399,18 @@ def _run_tile(form, settings, params, xi0, dxi0, phi0, pbar0):
         gate = c["n"] >= 0
         y_in = form.safe(c["y"], active)
         k_in = jax.tree.map(lambda k: jnp.where(active, k, jnp.zeros_like(k)), c["k"])
-        y_raw = rk_step(tableau, form.rhs, s, y_in, k_in, h, args, gate=gate)
-        y_new = form.renormalise(y_raw)
+        y_new = form.renormalise(rk_step(tableau, form.rhs, s, y_in, k_in, h, args, gate=gate))
         k_new = materialised(gate, lambda v: form.rhs(s + h, v, args), y_new)
         a2_points = materialised(gate, dense_a2, (y_in, k_in, y_new, k_new))
-        e = materialised(
-            gate, events, (s, a2_points, y_new, k_new, form.phasor_drift(y_raw), active, c["a2max"])
-        )
-        keep, div, bad, unstable = e["keep"], e["div"], e["bad"], e["unstable"]
+        e = materialised(gate, events, (s, a2_points, y_new, k_new, active, c["a2max"]))
+        keep, div, bad = e["keep"], e["div"], e["bad"]
         s_new = s + h
         c = dict(
             y=_where(keep, y_new, c["y"]),
             k=_where(keep, k_new, c["k"]),
             active=keep,
-            result=jnp.select(
-                [div, bad, unstable],
-                [RESULTS.diverged, RESULTS.nonfinite, RESULTS.solver_failed],
-                c["result"],
-            ),
-            s_stop=jnp.where(div, e["s_cross"], jnp.where(bad | unstable, s_new, c["s_stop"])),
+            result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
+            s_stop=jnp.where(div, e["s_cross"], jnp.where(bad, s_new, c["s_stop"])),
             a2max=jnp.where(e["better"], e["a2"], c["a2max"]),
             s_max=jnp.where(e["better"], e["s_a2"], c["s_max"]),
             s_out=jnp.where(keep & e["outside"], s_new, c["s_out"]),

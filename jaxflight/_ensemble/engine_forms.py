@@ -19,6 +19,7 @@ import abc
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._analysis.linear_theory import exact_exponents
 from .._models import CoupledYawRoll, InducedRoll, LinearTricyclic, PrescribedRoll
 from .._models._equations import roll_acceleration, yaw_rates
 from .._models.base import pack
@@ -35,13 +36,9 @@ def _renorm(z):
     return z * (1.5 - 0.5 * r2)
 
 
-def _drift(*phasors):
-    """max over the phasors of | |z|² − 1 | (zero for the exact solution)."""
-    out = None
-    for z in phasors:
-        d = jnp.abs(jnp.real(z) ** 2 + jnp.imag(z) ** 2 - 1.0)
-        out = d if out is None else jnp.maximum(out, d)
-    return out
+def _roll_mode(params):
+    """Exponent (per caliber) of the roll-damping mode, `p̄' = k_a⁻² C*_ℓp p̄ + C*_D p̄ + …`."""
+    return params.ka2 * params.Clp + params.CD + 0j
 
 
 def _phasor(angle):
@@ -64,9 +61,9 @@ class AbstractForm(eqx.Module):
         """Phasors pulled back to unit modulus."""
 
     @abc.abstractmethod
-    def phasor_drift(self, y):
-        """max | |z|² − 1 | over the phasors of `y` before [`renormalise`][]: a step that
-        moves it by more than `O(h^{p+1})` is numerically unstable."""
+    def linear_modes(self, params, pbar):
+        """Exponents σ (per caliber, complex) of the linearised modes at spin `pbar`: a fixed
+        step `h` is unstable for a sample when the method amplifies a decaying mode."""
 
     @abc.abstractmethod
     def observe(self, y, const):
@@ -119,8 +116,11 @@ class YawRollForm(AbstractForm):
         xi, mu, z, phi, pbar = y
         return (xi, mu, _renorm(z), phi, pbar)
 
-    def phasor_drift(self, y):
-        return _drift(y[2])
+    def linear_modes(self, params, pbar):
+        sigma1, sigma2 = exact_exponents(params, pbar)
+        if self.roll == "free":
+            return (sigma1, sigma2, _roll_mode(params))
+        return (sigma1, sigma2)
 
     def observe(self, y, const):
         return y[0], y[4]
@@ -168,8 +168,9 @@ class InducedRollForm(AbstractForm):
         e1, e2, psi1, psi2, z, phi, pbar = y
         return (_renorm(e1), _renorm(e2), psi1, psi2, _renorm(z), phi, pbar)
 
-    def phasor_drift(self, y):
-        return _drift(y[0], y[1], y[4])
+    def linear_modes(self, params, pbar):
+        # The epicyclic phasors only rotate (ψ' = ω_j): the roll mode is the damped one.
+        return (_roll_mode(params),)
 
     def observe(self, y, const):
         k1, k2 = const
