@@ -320,7 +320,10 @@ def main():
         steps=settings.num_steps,
         tile=settings.tile,
         aoa_substeps=settings.aoa_substeps,
+        threads=engine.default_threads(),
+        compiler_options=engine.COMPILER_OPTIONS,
     )
+    rec["numba_threads"] = numba.get_num_threads()
 
     # ---------------- reference ----------------
     acc = draw(n_acc, seed=123)
@@ -573,7 +576,8 @@ def write(rec, out_dir):
         f"after {tuple(round(x, 2) for x in rec['load_after'])} (shared machine: treat absolute "
         f"rates as ±30 % or worse; ratios are from the same run). jax {rec['jax']}, numba {rec['numba']}.",
         f"dgemm (numpy, 2000²): {rec['dgemm_gflops']:.1f} GFLOP/s. C_ℓ0 = {rec['Cl0']:.6f} "
-        f"(p_ss = 3ω₁ = {rec['p_ss']:.3f} rad/s). Engine: {rec['engine']}.",
+        f"(p_ss = 3ω₁ = {rec['p_ss']:.3f} rad/s). Engine: {rec['engine']}; numba threads: "
+        f"{rec.get('numba_threads')}.",
         f"Reference: Dopri8 rtol 1e-11 ({rec['reference_diverged']} of the accuracy samples diverge, "
         "excluded from errors).",
         "",

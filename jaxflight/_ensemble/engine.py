@@ -11,9 +11,16 @@ Design (measurements in `docs/ensemble-engine.md` and `benchmarks/resonance_mc.p
 - **Roll orientation as a phasor.** `z = e^{iφ}` is carried as state (`z' = i p̄ z`) and
   the core building blocks [`jaxflight.yaw_rates`][], [`jaxflight.roll_acceleration`][]
   are called with it: a step is multiplications and additions only (see `engine_forms`).
+- **Stages stored once.** Each right-hand-side evaluation is computed behind an
+  always-true conditional (`_integrators.materialised`), so XLA-CPU cannot fuse it into,
+  and recompute it in, every later stage; compiled with 512-bit vectors where the CPU has
+  AVX-512 (`COMPILER_OPTIONS`).
+- **Threads.** Called eagerly, a chunk's tiles are split across CPU threads (XLA-CPU runs
+  one computation per core, but computations from different threads concurrently).
 - **Masking.** A sample that exceeds `aoa_limit` or becomes non-finite is frozen at its
-  stop state and flagged; frozen samples are fed a benign state so that nothing they
-  compute (or its derivative) can disturb the others.
+  stop state and flagged (one whose fixed step is unstable for its linearised modes is
+  not started); frozen samples are fed a benign state so that nothing they compute (or
+  its derivative) can disturb the others.
 - **Differentiable.** Plain `lax.scan`s: forward- and reverse-mode. The steps are grouped
   in segments whose bodies are rematerialised (`jax.checkpoint`), so reverse mode stores
   one state per segment instead of one per step.
