@@ -70,8 +70,8 @@ def _has_avx512() -> bool:
 
 #: XLA compiler options for the engine's computations: 512-bit vectors on CPUs with AVX-512
 #: (XLA-CPU prefers 256-bit by default). Measured 1.7× faster on the resonance-mc step
-#: (22,600 vs 13,300 trajectories/s per thread, docs/ensemble-engine.md); elementwise code
-#: only, so results are unchanged (tested bit-identical). Callers that `jit` around
+#: (22,600 vs 13,300 trajectories/s per thread, docs/ensemble-engine.md); the states are
+#: bitwise unchanged and max |ξ| agrees to an ulp (tested). Callers that `jit` around
 #: [`run_chunk`][] pass these to their own `jax.jit(..., compiler_options=...)`.
 COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512} if _has_avx512() else {}
 
@@ -251,6 +251,13 @@ def _step_unstable(tableau, modes, h):
     return out
 
 
+def _pad_samples(x, pad):
+    """`x` with `pad` copies of sample 0 appended (scalars unchanged)."""
+    if jnp.ndim(x) == 0 or pad == 0:
+        return x
+    return jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
+
+
 def _where(mask, new, old):
     return jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, old)
 
@@ -271,8 +278,7 @@ def _run_impl(form, settings, params, xi0, dxi0, phi0, pbar0):
     def split(x):
         if jnp.ndim(x) == 0:
             return x
-        x = jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
-        return x.reshape((n_tiles, tile) + x.shape[1:])
+        return _pad_samples(x, pad).reshape((n_tiles, tile) + x.shape[1:])
 
     per_sample = jax.tree.map(lambda x: jnp.ndim(x) > 0, params)
     tiled_params = jax.tree.map(split, params)
@@ -571,14 +577,8 @@ def _run_threaded(args, n, parts, size):
     """
     form, settings, params, *state = args
     pad = parts * size - n
-
-    def padded(x):
-        if jnp.ndim(x) == 0:
-            return x
-        return jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
-
-    params = jax.tree.map(padded, params)
-    state = [padded(x) for x in state]
+    params = jax.tree.map(lambda x: _pad_samples(x, pad), params)
+    state = [_pad_samples(x, pad) for x in state]
 
     def part(i):
         sl = slice(i * size, (i + 1) * size)
@@ -589,12 +589,16 @@ def _run_threaded(args, n, parts, size):
     # from compiling the same program twice.
     sig = _signature((form, settings, params, size))
     with _LOCK:
-        first = sig not in _WARM
+        try:
+            first = sig not in _WARM
+        except TypeError:  # an unhashable static leaf: always run the first part alone
+            first, sig = True, None
     outs = {}
     if first:
         outs[0] = part(0)
-        with _LOCK:
-            _WARM.add(sig)
+        if sig is not None:
+            with _LOCK:
+                _WARM.add(sig)
     rest = [i for i in range(parts) if i not in outs]
     with concurrent.futures.ThreadPoolExecutor(len(rest)) as pool:
         outs.update(zip(rest, pool.map(part, rest)))

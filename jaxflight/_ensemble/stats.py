@@ -375,7 +375,7 @@ def mean_max_aoa(out) -> jax.Array:
     return jnp.mean(out.max_total_aoa)
 
 
-def _statistic(
+def statistic_function(
     case,
     statistic: Callable = mean_max_aoa,
     wrt: Sequence[str] = ("Cl0",),
@@ -386,7 +386,16 @@ def _statistic(
     settings=None,
     model: str | None = None,
 ):
-    """(Unjitted) `f` and `x0` of [`statistic_function`][]."""
+    """An ensemble statistic as a jitted function of nominal case values.
+
+    **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
+    the study (fixed draws) with the keys of `wrt` set to the given values, and `x0` holds
+    their nominal values (arrays). Differentiate `f` with `jax.grad` / `jax.jacfwd`, or
+    evaluate it at perturbed values (finite differences); `f.__wrapped__` is the unjitted
+    function (to `jax.jit` together with its derivative, with
+    `compiler_options=engine.COMPILER_OPTIONS` for speed, as [`statistic_gradient`] does).
+    Arguments as for [`statistic_gradient`].
+    """
     from .dispersion import DISPERSIBLE_KEYS
     from .driver import make_job, prepare
     from .engine import run_chunk
@@ -421,41 +430,9 @@ def _statistic(
         inputs = apply_samples(prep.case, {**draws, **x}, n=n_samples)
         return statistic(run_chunk(prep.model, *inputs, prep.settings))
 
-    return f, x0
-
-
-def statistic_function(
-    case,
-    statistic: Callable = mean_max_aoa,
-    wrt: Sequence[str] = ("Cl0",),
-    *,
-    n_samples: int,
-    seed: int,
-    dispersion=None,
-    settings=None,
-    model: str | None = None,
-):
-    """An ensemble statistic as a jitted function of nominal case values.
-
-    **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
-    the study (fixed draws) with the keys of `wrt` set to the given values, and `x0` holds
-    their nominal values (arrays). Differentiate `f` with `jax.grad` / `jax.jacfwd`, or
-    evaluate it at perturbed values (finite differences). Arguments as for
-    [`statistic_gradient`].
-    """
-    from .engine import COMPILER_OPTIONS
-
-    f, x0 = _statistic(
-        case,
-        statistic,
-        wrt,
-        n_samples=n_samples,
-        seed=seed,
-        dispersion=dispersion,
-        settings=settings,
-        model=model,
-    )
-    return jax.jit(f, compiler_options=COMPILER_OPTIONS), x0
+    # A plain jit, so that users can differentiate it (JAX refuses `compiler_options` on a
+    # jit under `grad`); `statistic_gradient` compiles `f.__wrapped__` with the engine's.
+    return jax.jit(f), x0
 
 
 def statistic_gradient(
@@ -495,7 +472,7 @@ def statistic_gradient(
         raise ValueError(f"`mode` must be 'reverse' or 'forward', got {mode!r}.")
     from .engine import COMPILER_OPTIONS
 
-    raw, x0 = _statistic(
+    f, x0 = statistic_function(
         case,
         statistic,
         wrt,
@@ -505,12 +482,15 @@ def statistic_gradient(
         settings=settings,
         model=model,
     )
+    raw = f.__wrapped__
     if mode == "reverse":
-        value, grad = jax.jit(jax.value_and_grad(raw), compiler_options=COMPILER_OPTIONS)(x0)
+        both = jax.value_and_grad(raw)
     else:
-        value, grad = jax.jit(
-            lambda x: (raw(x), jax.jacfwd(raw)(x)), compiler_options=COMPILER_OPTIONS
-        )(x0)
+
+        def both(x):
+            return raw(x), jax.jacfwd(raw)(x)
+
+    value, grad = jax.jit(both, compiler_options=COMPILER_OPTIONS)(x0)
     return float(value), {k: float(v) for k, v in grad.items()}
 
 
