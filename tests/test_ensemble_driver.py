@@ -20,7 +20,7 @@ from jaxflight._ensemble.driver import make_job, run_directory, run_ensemble
 from jaxflight._ensemble.engine import EnsembleSettings, run_chunk
 from jaxflight._ensemble.sampling import apply_samples, draw
 
-from .ensemble_helpers import CASE_TEXT, DISPERSION, PER_SAMPLE, SETTINGS
+from .ensemble_helpers import CASE_TEXT, DISPERSION, PER_SAMPLE, SETTINGS, STUDY
 
 CLI_FLAGS = ["--method", "rk4-phasor", "--dt", "0.004", "--no-progress"]
 
@@ -40,7 +40,7 @@ def case_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run3(case):
     """13 samples in chunks of 3 (the last one padded)."""
-    return run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS)
+    return run_ensemble(case, **STUDY)
 
 
 def assert_same(a: xr.Dataset, b: xr.Dataset, names=PER_SAMPLE):
@@ -111,10 +111,7 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     report = {}
     ds = run_ensemble(
         case,
-        n_samples=13,
-        seed=7,
-        chunk_size=3,
-        settings=SETTINGS,
+        **STUDY,
         out=out,
         keep_chunks=True,
         report=report,
@@ -130,14 +127,11 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     ds.close()
     # Without --resume an existing run directory is refused; with it, nothing is recomputed.
     with pytest.raises(FileExistsError, match="resume"):
-        run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out)
+        run_ensemble(case, **STUDY, out=out)
     report = {}
     again = run_ensemble(
         case,
-        n_samples=13,
-        seed=7,
-        chunk_size=3,
-        settings=SETTINGS,
+        **STUDY,
         out=out,
         resume=True,
         report=report,
@@ -147,9 +141,7 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     again.close()
     assert not run_dir.exists()
     # Partly finished run directory (chunks 1 and 3 missing): only those are computed.
-    ds = run_ensemble(
-        case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, out=out, keep_chunks=True
-    )
+    ds = run_ensemble(case, **STUDY, out=out, keep_chunks=True)
     ds.close()
     out.unlink()
     for i in (1, 3):
@@ -157,10 +149,7 @@ def test_per_chunk_files_and_merge(case, run3, tmp_path):
     report = {}
     partial = run_ensemble(
         case,
-        n_samples=13,
-        seed=7,
-        chunk_size=3,
-        settings=SETTINGS,
+        **STUDY,
         out=out,
         resume=True,
         report=report,

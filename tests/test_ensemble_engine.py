@@ -282,34 +282,31 @@ def test_stages_are_materialised_once(table1_case):
     """Each right-hand-side evaluation of a step is computed once (behind a conditional),
     not fused into and recomputed by every later stage: XLA's FLOP count of one DOP853
     step stays near one evaluation per stage (it was ~17× that when fused)."""
-    from jaxflight._ensemble._integrators import DOP853, rk_step
+    from jaxflight._ensemble._integrators import DOP853, _combine, rk_step
 
     params = _resonance_config(table1_case).nondimensional()
     form = engine.form_of(jf.CoupledYawRoll())
     y, const = form.init(params, *_resolve(params, _samples(256, seed=62)))
     k = form.rhs(0.0, y, (params, const))
 
-    def flops(materialise):
-        def step(y, k, gate):
+    def flops_per_sample(fn, *args):
+        cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+        return (cost[0] if isinstance(cost, list) else cost)["flops"] / 256
+
+    def step(materialise):
+        def f(y, k, gate):
             if materialise:
                 return rk_step(DOP853, form.rhs, 0.0, y, k, 1.0, (params, const), gate=gate)
             # Reference: the same step fused by XLA (no conditionals).
-            from jaxflight._ensemble._integrators import _combine
-
             ks = [k]
             for i in range(1, DOP853.stages):
                 ks.append(form.rhs(0.0, _combine(y, 1.0, DOP853.a[i], ks), (params, const)))
             return _combine(y, 1.0, DOP853.b, ks)
 
-        lowered = jax.jit(step).lower(y, k, jnp.asarray(True)).compile()
-        cost = lowered.cost_analysis()
-        cost = cost[0] if isinstance(cost, list) else cost
-        return cost["flops"] / 256
+        return flops_per_sample(f, y, k, jnp.asarray(True))
 
-    one_rhs = jax.jit(lambda y: form.rhs(0.0, y, (params, const))).lower(y).compile()
-    c1 = one_rhs.cost_analysis()
-    c1 = (c1[0] if isinstance(c1, list) else c1)["flops"] / 256
-    materialised, fused = flops(True), flops(False)
+    c1 = flops_per_sample(lambda y: form.rhs(0.0, y, (params, const)), y)
+    materialised, fused = step(True), step(False)
     # 11 evaluations plus the stage combinations (≤ 2 FLOP per tableau entry and real).
     assert materialised < 11 * c1 + 2 * 66 * 10
     assert fused > 3 * materialised

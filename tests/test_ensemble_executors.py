@@ -15,7 +15,7 @@ import jaxflight as jf
 from jaxflight._ensemble.driver import compute_chunk, run_ensemble
 from jaxflight._ensemble.executors import ChunkError, LocalExecutor, get_executor
 
-from .ensemble_helpers import CASE_TEXT, SETTINGS, assert_same
+from .ensemble_helpers import CASE_TEXT, STUDY, assert_same
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def case():
 
 @pytest.fixture(scope="module")
 def local(case):
-    return run_ensemble(case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS)
+    return run_ensemble(case, **STUDY)
 
 
 class _Flaky:
@@ -45,10 +45,7 @@ def test_local_retries_failed_chunk(case, local):
     flaky = _Flaky()
     ds = run_ensemble(
         case,
-        n_samples=13,
-        seed=7,
-        chunk_size=3,
-        settings=SETTINGS,
+        **STUDY,
         executor=LocalExecutor(task=flaky),
     )
     assert flaky.calls == 1
@@ -65,10 +62,7 @@ def test_chunk_failing_every_try_is_named(case, tmp_path):
     with pytest.raises(ChunkError, match=r"chunk 2 .*boom.*resume"):
         run_ensemble(
             case,
-            n_samples=13,
-            seed=7,
-            chunk_size=3,
-            settings=SETTINGS,
+            **STUDY,
             out=out,
             executor=LocalExecutor(task=broken),
         )
@@ -157,9 +151,7 @@ def test_dask_matches_local_and_survives_worker_death(case, local, tmp_path):
     ):
         ex = DaskExecutor(client, task=functools.partial(_kill_worker_once, str(marker)))
         out = tmp_path / "dask.nc"
-        ds = run_ensemble(
-            case, n_samples=13, seed=7, chunk_size=3, settings=SETTINGS, executor=ex, out=out
-        )
+        ds = run_ensemble(case, **STUDY, executor=ex, out=out)
         assert marker.exists(), "the worker-killing task never ran"
         assert_same(local, ds)
         ds.close()

@@ -250,12 +250,13 @@ def inputs_function(prep: _Prepared):
 def chunk_function(prep: _Prepared, *, threads: int | None = None):
     """`f(seed, indices) -> (draws, ChunkOutputs)`: sampling, inputs and the engine.
 
-    Traceable (used under `jit`/`shard_map`, where the engine runs on one thread);
-    called eagerly with `threads`, the engine splits the chunk across CPU threads.
+    Called eagerly, the sampling runs as one jitted computation and the engine splits the
+    chunk across `threads` CPU threads; traced (under `jit`/`shard_map`), it is one program
+    and the engine runs on one thread.
     """
     from .engine import run_chunk
 
-    g = inputs_function(prep)
+    g = jax.jit(inputs_function(prep))
 
     def f(seed, indices):
         draws, inputs = g(seed, indices)
@@ -265,20 +266,15 @@ def chunk_function(prep: _Prepared, *, threads: int | None = None):
 
 
 def _compiled(job: EnsembleJob, devices, threads=None):
-    from .engine import COMPILER_OPTIONS, run_chunk
+    from .engine import COMPILER_OPTIONS
 
     key = (job.compile_key, None if devices is None else tuple(d.id for d in devices), threads)
     fn = _COMPILED.get(key)
     if fn is None:
         prep = prepare(job)
         if devices is None:
-            # Sampling jitted; the engine called eagerly, so it can use several threads.
-            g = jax.jit(inputs_function(prep))
-
-            def fn(seed, indices):
-                draws, inputs = g(seed, indices)
-                return draws, run_chunk(prep.model, *inputs, prep.settings, threads=threads)
-
+            # Called eagerly, so that the engine can use several threads.
+            fn = chunk_function(prep, threads=threads)
         else:
             from jax.sharding import AxisType, PartitionSpec as P
 

@@ -54,7 +54,7 @@ DEFAULT_DT = {
 METHODS = tuple(DEFAULT_DT)
 DTYPES = ("float64", "float32")
 
-_LANES = 16  # samples per SIMD lane group (8 float64 in AVX-512, with margin)
+_LANES = 16  # samples per SIMD lane group: 16 float32 or 2 × 8 float64 AVX-512 lanes
 _TRACES = {"run_chunk": 0}
 _LOCK = threading.Lock()
 _WARM: set = set()  # call signatures already compiled (see `_run_threaded`)
@@ -551,14 +551,14 @@ def run_chunk(
         threads = default_threads()
     if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
         raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
-    n_tiles = -(-n // (settings.tile or n))
-    parts = min(threads, n_tiles)
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args))
-    if traced:
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
         return _run_traced(*args)
+    tile = settings.tile or n
+    n_tiles = -(-n // tile)
+    parts = min(threads, n_tiles)
     if parts <= 1:
         return _run(*args)
-    return _run_threaded(args, n, parts, -(-n_tiles // parts) * (settings.tile or n))
+    return _run_threaded(args, n, parts, -(-n_tiles // parts) * tile)
 
 
 def _signature(args):

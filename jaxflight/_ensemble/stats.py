@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 
 from .._results import RESULTS
+from .output import OUTPUT_VARIABLES
 
 # --- binomial confidence intervals ----------------------------------------------------------
 
@@ -277,17 +278,7 @@ def binned_outcome(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, b
 
 
 def _inputs(ds):
-    skip = {
-        "max_total_aoa",
-        "time_of_max_aoa",
-        "final_roll_rate",
-        "final_alpha",
-        "final_beta",
-        "lock_in",
-        "result",
-        "stop_time",
-    }
-    return [str(v) for v in ds.data_vars if ds[v].dims == ("sample",) and v not in skip]
+    return [str(v) for v in ds.data_vars if ds[v].dims == ("sample",) and v not in OUTPUT_VARIABLES]
 
 
 def plot_outcome_map(
