@@ -176,8 +176,11 @@ class Case:
         state. This is the builder that in-process ensembles and gradients use (no TOML
         text in between). Trajectory (`[launch]`) cases take the keys of
         [`launch_keys`][] instead (muzzle velocity, elevation, azimuth, wind components,
-        mass properties, coefficients and coefficient factors).
+        mass properties, coefficients and coefficient factors); `reentry` (`[entry]`)
+        cases those of `entry_keys`.
         """
+        if "entry" in self.data:
+            return _entry_replaced(self, dict(values))
         if not isinstance(self.config, Configuration):
             return _launch_replaced(self, dict(values))
         v = dict(values)
@@ -1068,11 +1071,14 @@ def _reentry_case(data: dict, source: str) -> Case:
     )
 
     for table in data:
-        if table not in ("vehicle", "entry", "aero", "initial", "run"):
+        if table not in ("vehicle", "entry", "aero", "initial", "run", "dispersion"):
             raise CaseError(
                 f'{source}: table [{table}] is not used by model "reentry" (tables: '
-                "[vehicle], [entry], [aero], [initial], [run])."
+                "[vehicle], [entry], [aero], [initial], [run], [dispersion])."
             )
+    dispersion = data.get("dispersion", {})
+    if not isinstance(dispersion, dict):
+        raise CaseError(f"{source}: [dispersion] must be a table.")
     for table in ("vehicle", "entry", "aero"):
         if table not in data:
             raise CaseError(f'{source}: model "reentry" needs a [{table}] table.')
@@ -1129,7 +1135,58 @@ def _reentry_case(data: dict, source: str) -> Case:
         xi_rate=_complex("initial", "xi_rate", init_t.get("xi_rate", [0.0, 0.0])),
     )
     config = ReentryConfiguration(vehicle=vehicle, aero=aero, entry=entry, cg_offset=cg)
-    return Case(config=config, initial=initial, run=run, dispersion={}, source=source, data=data)
+    return Case(
+        config=config, initial=initial, run=run, dispersion=dispersion, source=source, data=data
+    )
+
+
+#: Scalar `[aero]` coefficients of a `reentry` case (replaceable and dispersible).
+_REENTRY_COEFFICIENTS = _REENTRY_AERO_KEYS[:7]
+
+
+def entry_keys() -> tuple[str, ...]:
+    """The keys [`Case.replaced`][] accepts for a `reentry` (`[entry]`) case: the
+    `[vehicle]` keys with `cg_offset` (m), the `[entry]` keys (speed m/s, altitude m,
+    path_angle rad, scale_height m, sea_level_density kg/m³), the scalar `[aero]`
+    coefficients (per rad; rate derivatives in the case's `rate_normalization`) and the
+    `[initial]` `roll_rate` (rad/s) and `roll_angle` (rad)."""
+    return (
+        (*_VEHICLE_KEYS, "cg_offset") + _ENTRY_KEYS + _REENTRY_COEFFICIENTS
+        + ("roll_rate", "roll_angle")
+    )  # fmt: skip
+
+
+def _entry_replaced(case: "Case", v: dict) -> tuple:
+    """`Case.replaced` of a `reentry` case (traceable in the values): the configuration
+    and initial state copied with only the named fields replaced."""
+    allowed = entry_keys()
+    unknown = [k for k in v if k not in allowed]
+    if unknown:
+        raise ValueError(
+            f"{case.source}: cannot replace {', '.join(map(repr, unknown))} in a reentry case; "
+            f"replaceable keys: {', '.join(allowed)}."
+        )
+    cfg, init = case.config, case.initial
+    changes: dict[str, Any] = {}
+    vehicle_keys = [k for k in _VEHICLE_KEYS if k in v]
+    if vehicle_keys:
+        changes["vehicle"] = dataclasses.replace(cfg.vehicle, **{k: v[k] for k in vehicle_keys})
+    if "cg_offset" in v:
+        changes["cg_offset"] = v["cg_offset"]
+    entry = {k: v[k] for k in _ENTRY_KEYS if k in v}
+    if entry:
+        changes["entry"] = dataclasses.replace(cfg.entry, **entry)
+    pd2v = case.data.get("aero", {}).get("rate_normalization", "pd/V") == "pd/2V"
+    aero = {
+        k: v[k] / 2 if (pd2v and k in ("Cmq", "Clp", "Cmpa")) else v[k]
+        for k in _REENTRY_COEFFICIENTS
+        if k in v
+    }
+    if aero:
+        changes["aero"] = dataclasses.replace(cfg.aero, **aero)
+    config = dataclasses.replace(cfg, **changes) if changes else cfg
+    initial = {k: v[k] for k in ("roll_rate", "roll_angle") if k in v}
+    return config, dataclasses.replace(init, **initial) if initial else init
 
 
 def read_case_text(path: str | Path) -> str:

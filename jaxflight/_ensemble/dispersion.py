@@ -28,7 +28,7 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from .._aerodynamics import COEFFICIENT_NAMES, AbstractCoefficient
 from .._atmosphere import ISA_MAX_ALTITUDE
-from .._case import FACTOR_SUFFIX, launch_keys
+from .._case import FACTOR_SUFFIX, entry_keys, launch_keys
 from .._initial import ModalInitialState
 
 
@@ -288,10 +288,16 @@ _LISTED = {k for keys in DISPERSIBLE_KEYS.values() for k in keys}
 DISPERSIBLE_KEYS["launch"] = tuple(
     dict.fromkeys(k for m in ("point_mass", "six_dof") for k in launch_keys(m) if k not in _LISTED)
 )
+_LISTED |= set(DISPERSIBLE_KEYS["launch"])
+# Re-entry (`[entry]`) cases: the keys of `entry_keys` not listed above.
+DISPERSIBLE_KEYS["entry"] = tuple(k for k in entry_keys() if k not in _LISTED)
 _ALL_KEYS = tuple(k for keys in DISPERSIBLE_KEYS.values() for k in keys)
 _TABLE_OF = {k: t for t, keys in DISPERSIBLE_KEYS.items() for k in keys}
 #: Domain of each key: (lower bound, bound is strict).
-_POSITIVE = ("diameter", "mass", "Ix", "Iy", "speed", "density", "mach", "twist", "muzzle_velocity")
+_POSITIVE = (
+    "diameter", "mass", "Ix", "Iy", "speed", "density", "mach", "twist", "muzzle_velocity",
+    "scale_height", "sea_level_density",
+)  # fmt: skip
 _NONNEGATIVE = ("k1", "k2")
 _UNITS = {
     "diameter": "m",
@@ -320,6 +326,10 @@ _UNITS.update(
     wind_x="m/s",
     wind_y="m/s",
     wind_z="m/s",
+    cg_offset="m",
+    path_angle="rad",
+    scale_height="m",
+    sea_level_density="kg/m^3",
 )
 
 
@@ -429,12 +439,26 @@ class Dispersion(eqx.Module):
         if "launch" in case.data:
             self._check_trajectory_case(case)
             return
+        if "entry" in case.data:
+            allowed = entry_keys()
+            for key in self.distributions:
+                if key not in allowed:
+                    raise DispersionError(
+                        f"dispersion `{key}`: not a key of a reentry case; dispersible there: "
+                        f"{', '.join(allowed)}."
+                    )
+            return
         trajectory_only = set(DISPERSIBLE_KEYS["launch"])
         for key in self.distributions:
             if key in trajectory_only:
                 raise DispersionError(
                     f"dispersion `{key}`: only trajectory ([launch]) cases take it; this "
                     "case flies a [flight] condition."
+                )
+            if key in DISPERSIBLE_KEYS["entry"]:
+                raise DispersionError(
+                    f"dispersion `{key}`: only reentry ([entry]) cases take it; this case "
+                    "flies a [flight] condition."
                 )
         flight = case.data.get("flight", {})
         by_mach = "mach" in flight

@@ -35,7 +35,7 @@ from .output import (
     write_json,
     write_netcdf,
 )
-from .sampling import is_trajectory_case
+from .sampling import uses_contract_engine
 
 _MANIFEST = "manifest.json"
 _FORMAT = 1
@@ -321,8 +321,9 @@ def _run(job, executor, out, resume, progress, keep_chunks, report):
     in_memory: dict[int, xr.Dataset] = {}
     parsed = parse_case(job.case_text)
     inputs = tuple(parsed.dispersion)
-    # Trajectory studies label the final state with the model's own component names.
-    labels = MODELS[job.model].state_names if is_trajectory_case(parsed) else None
+    # Contract-engine studies label the final state with the model's own component names.
+    model = MODELS[job.model]()
+    labels = model.state_names if uses_contract_engine(model) else None
     t_last = time.perf_counter()
     try:
         for index, arrays in executor.map_chunks(job, todo):

@@ -27,7 +27,7 @@ import numpy as np
 from .._case import Case, parse_case, to_toml
 from .._models import MODELS
 from .dispersion import Dispersion
-from .sampling import apply_samples, apply_samples_model, check_seed, draw, is_trajectory_case
+from .sampling import apply_samples, apply_samples_model, check_seed, draw, uses_contract_engine
 
 #: Default number of samples per chunk.
 DEFAULT_CHUNK_SIZE = 4096
@@ -216,7 +216,7 @@ def inputs_function(prep: _Prepared):
 
     def g(seed, indices):
         draws = draw(prep.dispersion, seed, indices, dtype=prep.dtype)
-        if is_trajectory_case(prep.case):
+        if uses_contract_engine(prep.model):
             inputs = apply_samples_model(prep.case, prep.model, draws, n=indices.shape[0])
         else:
             inputs = apply_samples(prep.case, draws, n=indices.shape[0])
@@ -238,7 +238,7 @@ def chunk_function(prep: _Prepared, *, threads: int | None = None):
     from .engine import run_chunk
 
     g = jax.jit(inputs_function(prep))
-    if is_trajectory_case(prep.case):
+    if uses_contract_engine(prep.model):
         from .contract_engine import run_model_chunk
 
         def f(seed, indices):
@@ -261,9 +261,9 @@ def _compiled(job: EnsembleJob, devices, threads=None):
     fn = _COMPILED.get(key)
     if fn is None:
         prep = prepare(job)
-        if devices is None or is_trajectory_case(prep.case):
-            # (Trajectory chunks run on the default device: the contract engine's
-            # refinement is eager.)
+        if devices is None or uses_contract_engine(prep.model):
+            # (Contract-engine chunks run on the default device: its step-budget
+            # retries are eager.)
             # Called eagerly, so that the engine can use several threads.
             fn = chunk_function(prep, threads=threads)
         else:
@@ -332,7 +332,7 @@ def collect_chunk(job: EnsembleJob, handle) -> dict[str, np.ndarray]:
     start, stop = job.chunk_range(index)
     n = stop - start
     arrays = {k: np.asarray(v)[:n] for k, v in draws.items()}
-    if not hasattr(out, "final_xi"):  # the contract engine (trajectory cases)
+    if not hasattr(out, "final_xi"):  # the contract engine
         arrays.update({k: np.asarray(v)[:n] for k, v in out.summaries.items()})
         arrays.update(
             result=np.asarray(out.result, dtype=np.int32)[:n],

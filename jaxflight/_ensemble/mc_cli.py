@@ -213,7 +213,8 @@ def run(args) -> int:
         out = dict(summary)
         for k in ("p_diverged", "p_lock_in", "p_failed"):
             p = out[k]
-            out[k] = {"estimate": p.estimate, "low": p.low, "high": p.high, "k": p.k, "n": p.n}
+            if p is not None:
+                out[k] = {"estimate": p.estimate, "low": p.low, "high": p.high, "k": p.k, "n": p.n}
         out["max_total_aoa_quantiles"] = {
             str(k): v for k, v in out["max_total_aoa_quantiles"].items()
         }

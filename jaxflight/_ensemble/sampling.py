@@ -111,8 +111,8 @@ def apply_samples(case, values: Mapping[str, Array], *, n: int | None = None):
 
 
 def apply_samples_model(case, model, values: Mapping[str, Array], *, n: int | None = None):
-    """Batched inputs of the contract engine ([`jaxflight.run_model_chunk`][]) from a
-    trajectory (`[launch]`) case with some keys replaced.
+    """Batched inputs of the contract engine ([`jaxflight.run_model_chunk`][]) from a case
+    of any model with some keys replaced.
 
     **Arguments:** as [`apply_samples`], plus `model`, the case's model instance.
 
@@ -137,9 +137,11 @@ def apply_samples_model(case, model, values: Mapping[str, Array], *, n: int | No
     return jax.vmap(one)(*arrays)
 
 
-def is_trajectory_case(case) -> bool:
-    """Whether a case flies from a `[launch]` table (the contract engine's cases)."""
-    return "launch" in case.data
+def uses_contract_engine(model) -> bool:
+    """Whether ensembles of `model` run on the contract engine
+    ([`jaxflight.run_model_chunk`][]): every model without a phasor form
+    (`engine_form()` is `None`), e.g. the trajectory, re-entry and polar models."""
+    return model.engine_form() is None
 
 
 def _broadcast(tree, n):
@@ -151,7 +153,7 @@ __all__ = [
     "apply_samples_model",
     "check_seed",
     "draw",
-    "is_trajectory_case",
     "nominal_value",
     "sample_keys",
+    "uses_contract_engine",
 ]

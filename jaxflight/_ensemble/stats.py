@@ -136,7 +136,8 @@ def summarize(
 
     - `n_samples`; `counts`: samples per result name;
     - `p_diverged`, `p_lock_in`, `p_failed` (max_steps/nonfinite/solver_failed):
-      [`Probability`] with intervals;
+      [`Probability`] with intervals (`p_lock_in` is `None` for a model without a lock-in
+      flag);
     - `max_total_aoa_quantiles` (rad) over all samples (a diverged sample's maximum is the
       first value beyond `aoa_limit`), and over successful samples;
     - `failed_samples`: indices of samples whose integration failed (not `diverged`).
@@ -149,9 +150,12 @@ def summarize(
         "n_samples": int(result.size),
         "counts": RESULTS.counts(result),
         "p_diverged": probability(result == RESULTS.diverged, confidence=confidence, method=method),
+        # (Models on the contract engine, e.g. `polar` and `reentry`, have no lock-in flag.)
         "p_lock_in": probability(
             np.asarray(ds["lock_in"].values, bool), confidence=confidence, method=method
-        ),
+        )
+        if "lock_in" in ds
+        else None,
         "p_failed": probability(failed, confidence=confidence, method=method),
         "max_total_aoa_quantiles": quantiles(aoa, qs),
         "max_total_aoa_quantiles_successful": quantiles(aoa[ok], qs),
@@ -165,7 +169,8 @@ def format_summary(summary: dict, *, max_listed: int = 20) -> str:
     counts = ", ".join(f"{k} {v}" for k, v in summary["counts"].items() if v or k == "successful")
     lines.append(f"results          {counts}")
     lines.append(f"P(diverged)      {summary['p_diverged']}")
-    lines.append(f"P(lock-in)       {summary['p_lock_in']}")
+    if summary["p_lock_in"] is not None:
+        lines.append(f"P(lock-in)       {summary['p_lock_in']}")
     for key, what in (
         ("max_total_aoa_quantiles", "all samples"),
         ("max_total_aoa_quantiles_successful", "successful"),
@@ -443,6 +448,7 @@ def statistic_gradient(
         settings=settings,
         model=model,
     )
+
     def raw(x):
         out = f.outputs(x)
         return statistic(out), jnp.sum(out.result == RESULTS.solver_failed)
