@@ -1,6 +1,7 @@
 """Atmosphere models: U.S. Standard Atmosphere 1976 and an exponential atmosphere."""
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -43,7 +44,14 @@ ISA_MAX_ALTITUDE = _R_EARTH * _H_BASE[-1] / (_R_EARTH - _H_BASE[-1])  # 86 km ge
 
 
 class AbstractAtmosphere(eqx.Module):
-    """An atmosphere: density and speed of sound as functions of geometric altitude."""
+    """An atmosphere: density and speed of sound as functions of geometric altitude.
+
+    `valid_altitudes`: the geometric altitudes (m) where the model is meant to hold, or
+    `None` for a model without such a range (e.g. the exponential atmosphere); runs that
+    leave it warn ([`jaxflight.PlausibilityWarning`][]).
+    """
+
+    valid_altitudes: ClassVar[tuple[float, float] | None] = None
 
     @abc.abstractmethod
     def density(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
@@ -54,32 +62,39 @@ class AbstractAtmosphere(eqx.Module):
         """Speed of sound (m/s) at geometric altitude `altitude` (m)."""
 
 
-class ISA1976(AbstractAtmosphere):
-    """U.S. Standard Atmosphere 1976, 0–86 km geometric altitude.
+class _ISA1976Layers(AbstractAtmosphere):
+    """The U.S. Standard Atmosphere 1976's layer walk, shared by [`jaxflight.ISA1976`][]
+    and [`jaxflight.ISA1976Deviations`][]: geometric altitude `h` → geopotential
+    `H = r₀ h / (r₀ + h)` (`r₀ = 6 356 766 m`), temperature piecewise linear in `H` over
+    the seven standard layers from the layer base temperatures and pressures of
+    `_bases()`, pressure from the hydrostatic equation in each layer (NOAA-S/T 76-1562
+    eqs. 33a, 33b), density `p/(R T)` with `R = 287.0531 J/(kg K)`, speed of sound
+    `√(γ R T)`, `γ = 1.4`. Altitudes outside [−5 km, 86 km] are clamped (`check_altitude`
+    rejects them before tracing)."""
 
-    Geometric altitude `h` is converted to geopotential altitude
-    `H = r₀ h / (r₀ + h)`, `r₀ = 6 356 766 m`; temperature is piecewise linear in `H`
-    over the seven standard layers, pressure follows the hydrostatic equation in each
-    layer and density the perfect-gas law with `R = 287.0531 J/(kg K)`, `γ = 1.4`.
-    Differentiable in altitude. Altitudes outside [−5 km, 86 km] are clamped
-    (`check_altitude` rejects them before tracing).
-    """
+    #: Geometric altitudes (m) where the standard is defined: 0 to 86 km (below 0 m the
+    #: lowest layer is extrapolated).
+    valid_altitudes: ClassVar[tuple[float, float] | None] = (0.0, float(ISA_MAX_ALTITUDE))
+
+    @abc.abstractmethod
+    def _bases(self) -> tuple[Float[Array, " 8"], Float[Array, " 8"]]:
+        """Base temperatures (K) and pressures (Pa) of the layers."""
 
     def _state(self, altitude):
         h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
         big_h = _R_EARTH * h / (_R_EARTH + h)
+        t_base, p_base = self._bases()
         idx = jnp.clip(jnp.searchsorted(jnp.asarray(_H_BASE[1:-1]), big_h, side="right"), 0, 6)
         hb = jnp.asarray(_H_BASE)[idx]
-        tb = jnp.asarray(_T_BASE)[idx]
-        pb = jnp.asarray(_P_BASE)[idx]
+        tb = t_base[idx]
+        pb = p_base[idx]
         lapse = jnp.asarray(_LAPSE)[idx]
         temp = tb + lapse * (big_h - hb)
         iso = lapse == 0.0
         safe_lapse = jnp.where(iso, 1.0, lapse)
         p_grad = pb * (tb / temp) ** (_G0 / (_R * safe_lapse))
         p_iso = pb * jnp.exp(-_G0 * (big_h - hb) / (_R * tb))
-        pressure = jnp.where(iso, p_iso, p_grad)
-        return temp, pressure
+        return temp, jnp.where(iso, p_iso, p_grad)
 
     def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Kinetic temperature (K) at geometric altitude (m)."""
@@ -95,6 +110,21 @@ class ISA1976(AbstractAtmosphere):
 
     def speed_of_sound(self, altitude):
         return jnp.sqrt(_GAMMA * _R * self.temperature(altitude))
+
+
+class ISA1976(_ISA1976Layers):
+    """U.S. Standard Atmosphere 1976, 0–86 km geometric altitude.
+
+    Geometric altitude `h` is converted to geopotential altitude
+    `H = r₀ h / (r₀ + h)`, `r₀ = 6 356 766 m`; temperature is piecewise linear in `H`
+    over the seven standard layers, pressure follows the hydrostatic equation in each
+    layer and density the perfect-gas law with `R = 287.0531 J/(kg K)`, `γ = 1.4`.
+    Differentiable in altitude. Altitudes outside [−5 km, 86 km] are clamped
+    (`check_altitude` rejects them before tracing).
+    """
+
+    def _bases(self):
+        return jnp.asarray(_T_BASE), jnp.asarray(_P_BASE)
 
 
 class ExponentialAtmosphere(AbstractAtmosphere):
@@ -128,7 +158,7 @@ def check_altitude(atmosphere: AbstractAtmosphere, altitude) -> None:
     from ._checks import check_finite, is_concrete
 
     check_finite("altitude", altitude)
-    if isinstance(atmosphere, (ISA1976, ISA1976Deviations)) and is_concrete(altitude):
+    if isinstance(atmosphere, _ISA1976Layers) and is_concrete(altitude):
         a = np.asarray(altitude)
         if np.any(a < -5000.0) or np.any(a > ISA_MAX_ALTITUDE):
             raise ValueError(
@@ -138,7 +168,7 @@ def check_altitude(atmosphere: AbstractAtmosphere, altitude) -> None:
             )
 
 
-class ISA1976Deviations(AbstractAtmosphere):
+class ISA1976Deviations(_ISA1976Layers):
     """U.S. Standard Atmosphere 1976 with a temperature offset and a sea-level pressure:
     the non-standard day of firing tables ("ISA + ΔT").
 
@@ -174,12 +204,9 @@ class ISA1976Deviations(AbstractAtmosphere):
                 "standard temperature in K (e.g. 15 for a hot day)."
             )
 
-    def _state(self, altitude):
-        dt = jnp.asarray(self.temperature_offset, dtype=jnp.result_type(float))
-        h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
-        big_h = _R_EARTH * h / (_R_EARTH + h)
+    def _bases(self):
         # Base temperatures and pressures of the layers on this day.
-        tb = jnp.asarray(_T_BASE) + dt
+        tb = jnp.asarray(_T_BASE) + jnp.asarray(self.temperature_offset, jnp.result_type(float))
         pbs = [jnp.asarray(self.sea_level_pressure, dtype=jnp.result_type(float))]
         for i, lapse in enumerate(_LAPSE[:-1]):
             dh = _H_BASE[i + 1] - _H_BASE[i]
@@ -187,30 +214,4 @@ class ISA1976Deviations(AbstractAtmosphere):
                 pbs.append(pbs[-1] * jnp.exp(-_G0 * dh / (_R * tb[i])))
             else:
                 pbs.append(pbs[-1] * (tb[i] / tb[i + 1]) ** (_G0 / (_R * lapse)))
-        pb_all = jnp.stack(pbs)
-        idx = jnp.clip(jnp.searchsorted(jnp.asarray(_H_BASE[1:-1]), big_h, side="right"), 0, 6)
-        hb = jnp.asarray(_H_BASE)[idx]
-        tbi = tb[idx]
-        pb = pb_all[idx]
-        lapse = jnp.asarray(_LAPSE)[idx]
-        temp = tbi + lapse * (big_h - hb)
-        iso = lapse == 0.0
-        safe_lapse = jnp.where(iso, 1.0, lapse)
-        p_grad = pb * (tbi / temp) ** (_G0 / (_R * safe_lapse))
-        p_iso = pb * jnp.exp(-_G0 * (big_h - hb) / (_R * tbi))
-        return temp, jnp.where(iso, p_iso, p_grad)
-
-    def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
-        """Kinetic temperature (K) at geometric altitude (m)."""
-        return self._state(altitude)[0]
-
-    def pressure(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
-        """Static pressure (Pa) at geometric altitude (m)."""
-        return self._state(altitude)[1]
-
-    def density(self, altitude):
-        temp, pressure = self._state(altitude)
-        return pressure / (_R * temp)
-
-    def speed_of_sound(self, altitude):
-        return jnp.sqrt(_GAMMA * _R * self.temperature(altitude))
+        return tb, jnp.stack(pbs)
