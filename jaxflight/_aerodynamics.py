@@ -160,6 +160,21 @@ def coefficient_table() -> str:
     return "\n".join(rows)
 
 
+def as_real(x: ArrayLike) -> Array:
+    """`x` as a JAX array of the default floating dtype (float64 when x64 is on)."""
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def coefficient_at(
+    c: Coefficient, mach: Float[ArrayLike, ""], aoa: Float[ArrayLike, ""] = 0.0
+) -> Float[Array, ""]:
+    """A coefficient at Mach number `mach` and total angle of attack `aoa` (rad): a table
+    is interpolated (held at its ends), a number is returned as an array."""
+    if isinstance(c, AbstractCoefficient):
+        return c(mach, aoa)
+    return as_real(c)
+
+
 def _eval(c, mach):
     if isinstance(c, AbstractCoefficient) and c.depends_on_aoa:
         raise ValueError(
@@ -174,7 +189,7 @@ def _eval(c, mach):
                 "condition a `sound_speed` (or use `mach`/`altitude`)."
             )
         return c(mach)
-    return jnp.asarray(c, dtype=jnp.result_type(float))
+    return as_real(c)
 
 
 class Aerodynamics(eqx.Module):

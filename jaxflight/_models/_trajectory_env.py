@@ -25,6 +25,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
+from .._aerodynamics import as_real as _float
 from .._atmosphere import AbstractAtmosphere, check_altitude
 from .._checks import check_finite, is_concrete
 from .._results import RESULTS
@@ -37,10 +38,6 @@ EARTH_RATE = 7.292115e-5
 #: Earth radius of the inverse-square gravity, m (the ISA 1976 geopotential radius).
 EARTH_RADIUS = 6356766.0
 GRAVITY_MODELS = ("constant", "inverse_square")
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 class Coriolis(eqx.Module):

@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from .._aerodynamics import AbstractCoefficient
+from .._aerodynamics import AbstractCoefficient, as_real as _float, coefficient_at as _coef
 from .._checks import is_concrete
 from .._results import RESULTS
 from ._trajectory_env import (
@@ -55,16 +55,6 @@ from ._trajectory_env import (
 )
 from .base import AbstractModel, RawSolution
 from .six_dof import SixDofAerodynamics, SixDofConfiguration, SixDofLaunch
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
-
-
-def _coef(c, mach, aoa):
-    if isinstance(c, AbstractCoefficient):
-        return c(mach, aoa)
-    return _float(c)
 
 
 class ModifiedPointMassParameters(eqx.Module):

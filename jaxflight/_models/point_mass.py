@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from .._aerodynamics import AbstractCoefficient, Coefficient
+from .._aerodynamics import AbstractCoefficient, Coefficient, as_real as _float, coefficient_at
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
 from .._results import RESULTS
@@ -38,10 +38,6 @@ from ._trajectory_env import (
 from .base import AbstractModel, RawSolution
 
 _apex = apex_height
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 class PointMassConfiguration(eqx.Module):
@@ -104,9 +100,7 @@ class PointMassParameters(eqx.Module):
 
     def drag_coefficient(self, mach: Float[Array, ""]) -> Float[Array, ""]:
         """C_D at Mach number `mach`."""
-        if isinstance(self.drag, AbstractCoefficient):
-            return self.drag(mach)
-        return _float(self.drag)
+        return coefficient_at(self.drag, mach)
 
 
 class LaunchState(eqx.Module):

@@ -37,14 +37,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
+from .._aerodynamics import as_real as _float
 from .._checks import check_finite, check_positive, is_concrete
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from .base import AbstractModel, RawSolution
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 class ReentryAerodynamics(eqx.Module):

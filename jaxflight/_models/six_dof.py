@@ -78,7 +78,12 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from .._aerodynamics import AbstractCoefficient, Coefficient
+from .._aerodynamics import (
+    AbstractCoefficient,
+    Coefficient,
+    as_real as _float,
+    coefficient_at as _coef,
+)
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
 from .._results import RESULTS
@@ -94,16 +99,6 @@ from ._trajectory_env import (
     summary_dict,
 )
 from .base import AbstractModel, RawSolution
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
-
-
-def _coef(c, mach, aoa):
-    if isinstance(c, AbstractCoefficient):
-        return c(mach, aoa)
-    return _float(c)
 
 
 def _check_coefficient(name, c):
