@@ -202,25 +202,40 @@ def run(args) -> int:
         if executor is not None:
             executor.close()
     wall = time.perf_counter() - t0
-    if "launch" in case.data:
-        errors = error_report(ds)
-        ds.close()
-        return _trajectory_report(case, args, settings, errors, report, wall)
-    summary = summarize(ds)
     errors = error_report(ds)
-    ds.close()
+    if "launch" in case.data:
+        ds.close()
+        summary, layout = _trajectory_summary(case, args)
+    else:
+        summary = summarize(ds)
+        ds.close()
+        layout = dict(
+            probabilities=("p_diverged", "p_lock_in", "p_failed"),
+            quantiles=("max_total_aoa_quantiles", "max_total_aoa_quantiles_successful"),
+            text=format_summary(summary),
+            steps=lambda e: (
+                f"\nsteps            {e['samples_shorter_step']} samples at a shorter step "
+                f"a priori, {e['samples_refined']} refined after the check, "
+                f"{e['samples_over_tolerance']} over tolerance (solver_failed)"
+            ),
+        )
+    return _report(case, args, settings, summary, errors, report, wall, **layout)
+
+
+def _report(
+    case, args, settings, summary, errors, report, wall, *, probabilities, quantiles, text, steps
+) -> int:
+    """Print a study's summary (JSON with `--json`, else text) with its tolerance, error
+    ratios (`steps(errors)` ends the tolerance line), chunks and output file; returns the
+    exit status (3 when some integrations failed)."""
     if args.json:
         out = dict(summary)
-        for k in ("p_diverged", "p_lock_in", "p_failed"):
+        for k in probabilities:
             p = out[k]
             if p is not None:
                 out[k] = {"estimate": p.estimate, "low": p.low, "high": p.high, "k": p.k, "n": p.n}
-        out["max_total_aoa_quantiles"] = {
-            str(k): v for k, v in out["max_total_aoa_quantiles"].items()
-        }
-        out["max_total_aoa_quantiles_successful"] = {
-            str(k): v for k, v in out["max_total_aoa_quantiles_successful"].items()
-        }
+        for k in quantiles:
+            out[k] = {str(q): v for q, v in out[k].items()}
         out.update(errors)
         out.update(
             rtol=settings.tolerances[0],
@@ -233,17 +248,13 @@ def run(args) -> int:
         print(json.dumps(out, indent=2))
     else:
         print(f"case             {case.source} (model: {case.run.model}, seed {args.seed})")
-        print(format_summary(summary))
+        print(text)
         if errors:
             q = errors["error_ratio_quantiles"]
             print(
                 f"tolerance        rtol {settings.tolerances[0]:g}, atol {settings.tolerances[1]:g}: "
                 f"error ratio median {q['0.5']:.2g}, 99% {q['0.99']:.2g}, max {q['1.0']:.2g}"
-            )
-            print(
-                f"steps            {errors['samples_shorter_step']} samples at a shorter step "
-                f"a priori, {errors['samples_refined']} refined after the check, "
-                f"{errors['samples_over_tolerance']} over tolerance (solver_failed)"
+                + steps(errors)
             )
         print(
             f"chunks           {len(report['computed'])} computed, {len(report['skipped'])} "
@@ -253,9 +264,10 @@ def run(args) -> int:
     return 3 if summary["failed_samples"] else 0
 
 
-def _trajectory_report(case, args, settings, errors, report, wall) -> int:
+def _trajectory_summary(case, args) -> tuple[dict, dict]:
     """Summary of a trajectory (`[launch]`) study: impact dispersion and the nominal shot's
-    exact sensitivities, also stored in the output file (attribute `nominal_sensitivity`)."""
+    exact sensitivities, also stored in the output file (attribute `nominal_sensitivity`);
+    with the layout of its report (`_report`'s keywords)."""
     import netCDF4
     import xarray as xr
 
@@ -270,39 +282,15 @@ def _trajectory_report(case, args, settings, errors, report, wall) -> int:
         nc.setncattr("nominal_sensitivity", json.dumps(sens))
     with xr.open_dataset(args.out) as ds:
         summary = trajectory_summary(ds)
-    if args.json:
-        out = dict(summary)
-        for k in ("p_max_duration", "p_failed"):
-            p = out[k]
-            out[k] = {"estimate": p.estimate, "low": p.low, "high": p.high, "k": p.k, "n": p.n}
-        out["range_quantiles"] = {str(k): v for k, v in out["range_quantiles"].items()}
-        out.update(errors)
-        out.update(
-            rtol=settings.tolerances[0],
-            atol=settings.tolerances[1],
-            out_file=args.out,
-            wall_time_s=round(wall, 3),
-            chunks_computed=len(report["computed"]),
-            chunks_skipped=len(report["skipped"]),
-        )
-        print(json.dumps(out, indent=2))
-    else:
-        print(f"case             {case.source} (model: {case.run.model}, seed {args.seed})")
-        print(format_trajectory_summary(summary))
-        if errors:
-            q = errors["error_ratio_quantiles"]
-            print(
-                f"tolerance        rtol {settings.tolerances[0]:g}, atol {settings.tolerances[1]:g}: "
-                f"error ratio median {q['0.5']:.2g}, 99% {q['0.99']:.2g}, max {q['1.0']:.2g}; "
-                f"{errors['samples_refined']} samples refined, "
-                f"{errors['samples_over_tolerance']} over tolerance (solver_failed)"
-            )
-        print(
-            f"chunks           {len(report['computed'])} computed, {len(report['skipped'])} "
-            f"resumed; {wall:.2f} s wall"
-        )
-        print(f"wrote            {args.out}")
-    return 3 if summary["failed_samples"] else 0
+    return summary, dict(
+        probabilities=("p_max_duration", "p_failed"),
+        quantiles=("range_quantiles",),
+        text=format_trajectory_summary(summary),
+        steps=lambda e: (
+            f"; {e['samples_refined']} samples refined, "
+            f"{e['samples_over_tolerance']} over tolerance (solver_failed)"
+        ),
+    )
 
 
 def main(argv=None) -> int:
