@@ -291,6 +291,7 @@ from ._parameters import (
     Configuration as Configuration,
     NondimensionalParameters as NondimensionalParameters,
 )
+from ._plausibility import PlausibilityWarning as PlausibilityWarning
 from ._results import RESULTS as RESULTS
 from ._simulate import simulate as simulate
 from ._solution import FlightSolution as FlightSolution

@@ -28,6 +28,7 @@ from ._aerodynamics import (
     convert_rate_derivatives,
 )
 from ._atmosphere import ISA1976, ExponentialAtmosphere
+from ._checks import is_concrete
 from ._flight import FlightCondition
 from ._initial import (
     AbstractInitialState,
@@ -38,6 +39,7 @@ from ._initial import (
 from ._models import MODELS, AbstractModel, LaunchState, PointMassConfiguration
 from ._models.six_dof import SixDofAerodynamics, SixDofConfiguration, SixDofLaunch
 from ._parameters import Configuration
+from ._plausibility import path_extremes, warn_plausibility
 from ._simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, simulate
 from ._vehicle import Vehicle
 
@@ -241,7 +243,10 @@ class Case:
         return MODELS[self.run.model]()
 
     def simulate(self, **overrides):
-        """Run [`jaxflight.simulate`][] with this case's settings (keywords override)."""
+        """Run [`jaxflight.simulate`][] with this case's settings (keywords override).
+
+        A trajectory whose path left a coefficient table's Mach or angle-of-attack range,
+        or the atmosphere's altitudes, warns ([`jaxflight.PlausibilityWarning`][])."""
         kwargs = dict(
             duration=self.run.duration,
             save_every=self.run.save_interval,
@@ -253,7 +258,11 @@ class Case:
         )
         kwargs.update(overrides)
         model = kwargs.pop("model", None) or self.model()
-        return simulate(model, self.config, self.initial, **kwargs)
+        sol = simulate(model, self.config, self.initial, **kwargs)
+        if is_concrete(sol):
+            # Trajectories: warn where the path left a table's or the atmosphere's range.
+            warn_plausibility(self, path_extremes(model.parameters(self.config), sol))
+        return sol
 
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")

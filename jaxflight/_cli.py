@@ -12,6 +12,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 #: Subcommands implemented in other modules: name -> (module exposing add_parser/run, help).
@@ -342,6 +343,20 @@ def _error_message(e: BaseException) -> str:
     return str(e)
 
 
+def _plausibility_lines(command: str, show):
+    """`warnings.showwarning` printing a [`jaxflight.PlausibilityWarning`][] as one line
+    `jaxflight CMD: warning: ...` on stderr (other warnings as `show` does)."""
+    from ._plausibility import PlausibilityWarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, PlausibilityWarning):
+            print(f"jaxflight {command}: warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `jaxflight` command.
 
@@ -362,11 +377,13 @@ def main(argv: list[str] | None = None) -> int:
     from ._case import CaseError
 
     try:
-        func = args.func if hasattr(args, "func") else None
-        if func is None:
-            mod = importlib.import_module(_SUBCOMMANDS[args.command][0])
-            return mod.run(args)
-        return func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _plausibility_lines(args.command, warnings.showwarning)
+            func = args.func if hasattr(args, "func") else None
+            if func is None:
+                mod = importlib.import_module(_SUBCOMMANDS[args.command][0])
+                return mod.run(args)
+            return func(args)
     except (CaseError, ValueError, OSError, argparse.ArgumentTypeError, UnicodeError) as e:
         if debug:
             raise

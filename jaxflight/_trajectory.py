@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._files import atomic_output, check_output_path
+from ._plausibility import path_extremes, warn_plausibility
 from ._results import RESULTS
 
 #: Mil per turn (NATO mil): 6400 mil = 2π rad.
@@ -278,7 +279,7 @@ def _table_run(model, config, initial, elevations, settings):
         sol = _one_shot(model, config, initial, e, settings)
         out = {k: v for k, v in model.summaries(sol).items()}
         out["result"] = sol.result
-        return out
+        return out, path_extremes(model.parameters(config), sol)
 
     return jax.vmap(one)(elevations)
 
@@ -353,20 +354,31 @@ def firing_table(case, elevations: Float[ArrayLike, " n"], **settings: Any) -> F
     under `jax.vmap` in one compiled program (adaptive steps per shot; a second call with
     the same number of elevations reuses the compilation). A shot that has not landed at
     `duration` has result `max_duration` and its "impact" values are those at `duration`.
+    A [`jaxflight.PlausibilityWarning`][] names each coefficient table (or the
+    atmosphere) whose range the shots left.
 
     **Returns:** a [`jaxflight.FiringTable`][].
     """
+    table, extremes = _firing_table(case, elevations, settings)
+    warn_plausibility(case, extremes)
+    return table
+
+
+def _firing_table(case, elevations, settings: dict) -> tuple[FiringTable, dict]:
+    """[`jaxflight.firing_table`][] without the warnings: the table and the shots'
+    `path_extremes`."""
     _check_trajectory_case(case)
     e = check_elevations(elevations)
     s = _settings(case, settings)
     model = case.model()
-    out = _table_run(model, case.config, case.initial, jnp.asarray(e), s)
+    out, extremes = _table_run(model, case.config, case.initial, jnp.asarray(e), s)
     while (bigger := _grow(s, out["result"])) is not None:
         s = bigger
-        out = _table_run(model, case.config, case.initial, jnp.asarray(e), s)
+        out, extremes = _table_run(model, case.config, case.initial, jnp.asarray(e), s)
     keys = [k for k in FIRING_TABLE_COLUMNS if k not in ("elevation", "elevation_mil")]
     extra = {k: v for k, v in out.items() if k not in keys}
-    return FiringTable(elevation=jnp.asarray(e), **{k: out[k] for k in keys}, extra=extra)
+    table = FiringTable(elevation=jnp.asarray(e), **{k: out[k] for k in keys}, extra=extra)
+    return table, extremes
 
 
 # --- aiming -----------------------------------------------------------------------------
@@ -376,7 +388,8 @@ def firing_table(case, elevations: Float[ArrayLike, " n"], **settings: Any) -> F
 def _range_and_slope(model, config, initial, elevation, settings):
     def rng(e):
         sol = _one_shot(model, config, initial, e, settings, adjoint=diffrax.ForwardMode())
-        return sol.range, (sol.drift, sol.result, sol.time_of_flight)
+        extremes = path_extremes(model.parameters(config), sol)
+        return sol.range, (sol.drift, sol.result, sol.time_of_flight, extremes)
 
     # Forward mode: one input, so one tangent pass beside the primal.
     r, slope, aux = jax.jvp(rng, (elevation,), (jnp.ones_like(elevation),), has_aux=True)
@@ -463,7 +476,8 @@ def aim(
     through the integration and the impact event), kept inside the bracket (a step that
     leaves it is replaced by bisection).
 
-    Raises `ValueError` if `range` is beyond the maximum range found by the scan (the
+    A [`jaxflight.PlausibilityWarning`][] names each coefficient table (or the
+    atmosphere) whose range the aimed shot left. Raises `ValueError` if `range` is beyond the maximum range found by the scan (the
     message gives it), or if no shot of the scan lands within `duration`.
 
     **Returns:** an [`jaxflight.AimSolution`][].
@@ -474,7 +488,7 @@ def aim(
         raise ValueError(f"`range` = {range!r} m must be a positive distance in m.")
     s = _settings(case, settings)
     grid = np.radians(np.linspace(1.0, 88.0, int(scan)))
-    table = firing_table(case, grid, **settings)
+    table, _ = _firing_table(case, grid, settings)  # the scan's shots are not the answer
     ok = np.asarray(table.result) == RESULTS.successful
     if not ok.any():
         raise ValueError(
@@ -517,14 +531,16 @@ def aim(
         else:
             lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     model = case.model()
+    extremes = {}  # of the last shot evaluated
 
     def evaluate(e):
         nonlocal s
         while True:
-            r, slope, (drift, res, tof) = _range_and_slope(
+            r, slope, (drift, res, tof, ext) = _range_and_slope(
                 model, case.config, case.initial, jnp.asarray(e, dtype=float), s
             )
             if (bigger := _grow(s, res)) is None:
+                extremes.update(ext)
                 return float(r), float(slope), float(drift), int(res), float(tof)
             s = bigger
 
@@ -544,6 +560,7 @@ def aim(
         fe = r - target
         if abs(fe) <= tolerance or (slope != 0 and abs(fe / slope) <= 1e-9):
             corr = -math.atan2(drift, r) + 0.0
+            warn_plausibility(case, extremes)
             return AimSolution(
                 elevation=e,
                 elevation_mil=float(rad_to_mil(e)),

@@ -39,6 +39,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int, PyTree
 
 from .._models.base import AbstractModel, RawSolution
+from .._plausibility import path_extremes
 from .._results import RESULTS
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 
@@ -71,6 +72,9 @@ class ModelChunkOutputs(eqx.Module):
       tolerance was met; `inf` for a non-finite step).
     - `step_level`: `k`, the sample's step being the base step / 2^k; `refinements`:
       levels added after the error check.
+    - `extremes`: `{name: (N,)}`, the path's extremes for the plausibility checks
+      (`jaxflight._plausibility.path_extremes`: Mach number, altitude, total angle of
+      attack; empty for a model without a Mach history).
     """
 
     summaries: dict[str, Float[Array, " N"]]
@@ -80,6 +84,7 @@ class ModelChunkOutputs(eqx.Module):
     error_ratio: Float[Array, " N"]
     step_level: Int[Array, " N"]
     refinements: Int[Array, " N"]
+    extremes: dict[str, Float[Array, " N"]]
 
 
 def trace_count() -> int:
@@ -365,9 +370,9 @@ def _run_impl(model, settings, level, params, y0):
             interpolation=_Hermite(nodes_t, nodes_y, nodes_f),
         )
         sol = model.solution(p, raw)
-        return model.summaries(sol), sol.stop_time
+        return model.summaries(sol), sol.stop_time, path_extremes(p, sol)
 
-    summaries, stop_time = jax.vmap(summarise)(
+    summaries, stop_time, extremes = jax.vmap(summarise)(
         params, t_grid, grid, t_stop, y_stop, result, c["steps"]
     )
     return ModelChunkOutputs(
@@ -378,6 +383,7 @@ def _run_impl(model, settings, level, params, y0):
         error_ratio=c["emax"],
         step_level=jnp.full(n_samples, level, jnp.int32),
         refinements=jnp.zeros(n_samples, jnp.int32),
+        extremes={k: jnp.asarray(v, real) for k, v in extremes.items()},
     )
 
 
@@ -500,13 +506,15 @@ def _adaptive_impl(model, settings, max_steps, group, params, y0):
             diffrax.RecursiveCheckpointAdjoint(),
         )
         summaries = {k: jnp.asarray(v, real) for k, v in model.summaries(sol).items()}
-        return summaries, jnp.asarray(sol.result, jnp.int32), sol.stop_time, sol.stop_state
+        extremes = {k: jnp.asarray(v, real) for k, v in path_extremes(p, sol).items()}
+        result = jnp.asarray(sol.result, jnp.int32)
+        return summaries, result, sol.stop_time, sol.stop_state, extremes
 
     pad = -n % group
     full = jnp.concatenate([jnp.arange(n), jnp.zeros(pad, jnp.int32)])
     batched = jax.tree.map(lambda x: x[full].reshape((-1, group) + x.shape[1:]), (params, y0))
     out = jax.lax.map(jax.vmap(one), batched)
-    summaries, result, stop_time, stop_state = jax.tree.map(
+    summaries, result, stop_time, stop_state, extremes = jax.tree.map(
         lambda x: x.reshape((-1,) + x.shape[2:])[:n], out
     )
     finite = jnp.all(jnp.isfinite(stop_state), axis=1)
@@ -519,6 +527,7 @@ def _adaptive_impl(model, settings, max_steps, group, params, y0):
         error_ratio=jnp.where(finite, 1.0, jnp.inf).astype(real),
         step_level=jnp.zeros(n, jnp.int32),
         refinements=jnp.zeros(n, jnp.int32),
+        extremes=extremes,
     )
 
 

@@ -17,6 +17,7 @@ import xarray as xr
 
 from .._case import Case, parse_case
 from .._models import MODELS
+from .._plausibility import EXTREME_UNITS, warn_plausibility
 from .dispersion import Dispersion
 from .job import (
     DEFAULT_CHUNK_SIZE as DEFAULT_CHUNK_SIZE,
@@ -237,7 +238,10 @@ def run_ensemble(
     **Returns:** an `xarray.Dataset` over `sample`: the sampled inputs under their case
     keys, `max_total_aoa` (rad), `time_of_max_aoa` (s), `final_roll_rate` (rad/s),
     `final_alpha`, `final_beta` (rad), `lock_in`, `result` (`jaxflight.RESULTS` codes),
-    `stop_time` (s), `final_state`, and the histories if asked for; attributes hold the
+    `stop_time` (s), `final_state`, and the histories if asked for (models on the contract
+    engine: their summaries and, for trajectories, the path extremes `mach_min`,
+    `mach_max`, `altitude_min`, `altitude_max`, `total_aoa_max`, from which a
+    [`jaxflight.PlausibilityWarning`][] names each table or atmosphere range left); attributes hold the
     case (TOML text), the study and the versions of jaxflight, jax and diffrax. With
     `out`, the dataset is opened lazily from the file.
     """
@@ -260,10 +264,14 @@ def run_ensemble(
     owned = not isinstance(executor, AbstractExecutor)
     executor = get_executor(executor)
     try:
-        return _run(job, executor, out, resume, progress, keep_chunks, report)
+        ds = _run(job, executor, out, resume, progress, keep_chunks, report)
     finally:
         if owned:
             executor.close()
+    # Samples whose path left a coefficient table's or the atmosphere's range: one warning
+    # per input, over the whole study.
+    warn_plausibility(case, {k: ds[k].values for k in EXTREME_UNITS if k in ds})
+    return ds
 
 
 def _run(job, executor, out, resume, progress, keep_chunks, report):

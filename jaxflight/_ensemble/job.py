@@ -342,6 +342,7 @@ def collect_chunk(job: EnsembleJob, handle) -> dict[str, np.ndarray]:
             refinements=np.asarray(out.refinements, dtype=np.int32)[:n],
             final_state=np.asarray(out.final_state)[:n],
         )
+        arrays.update({k: np.asarray(v)[:n] for k, v in out.extremes.items()})
         return arrays
     final_xi = np.asarray(out.final_xi)[:n]
     arrays.update(

@@ -55,6 +55,12 @@ OUTPUT_VARIABLES: dict[str, tuple[str, str]] = {
     "impact_speed": ("m/s", "ground-relative speed at impact"),
     "impact_angle": ("rad", "angle of fall below the horizontal at impact"),
     "max_total_aoa_deg": ("deg", "maximum total angle of attack over the saved points"),
+    # The path's extremes (plausibility checks: tables and atmosphere left).
+    "mach_min": ("1", "lowest Mach number over the saved points"),
+    "mach_max": ("1", "highest Mach number over the saved points"),
+    "altitude_min": ("m", "lowest altitude above sea level over the saved points"),
+    "altitude_max": ("m", "highest altitude above sea level over the saved points"),
+    "total_aoa_max": ("rad", "maximum total angle of attack over the saved points"),
 }
 
 
