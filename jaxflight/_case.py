@@ -809,7 +809,8 @@ def launch_keys(model: str) -> tuple[str, ...]:
     )
 
 
-def _scaled(c, factor):
+def scaled_coefficient(c, factor):
+    """Coefficient `c` (a number or a table, whose values are scaled) times `factor`."""
     if isinstance(c, AbstractCoefficient):
         return eqx.tree_at(lambda t: t.values, c, c.values * factor)
     return c * factor
@@ -856,7 +857,7 @@ def _launch_replaced(case: "Case", v: dict) -> tuple:
     def coefficient(name, nominal):
         c = v.get(name, nominal)
         if name + FACTOR_SUFFIX in v:
-            c = _scaled(c, v[name + FACTOR_SUFFIX])
+            c = scaled_coefficient(c, v[name + FACTOR_SUFFIX])
         return c
 
     aero_keys = [k for k in v if k.removesuffix(FACTOR_SUFFIX) in _TRAJECTORY_AERO.get(model, ())]

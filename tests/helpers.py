@@ -52,3 +52,18 @@ def rel_err(a, b):
 
 def as_complex(x):
     return jnp.asarray(x) + 0j
+
+
+#: Standard gravity, m/s² (ISA 1976).
+G0 = 9.80665
+
+
+def isa_troposphere(h):
+    """ISA 1976 below 11 km, written out from the standard's constants: (ρ, a) at the
+    geometric altitude `h` (m)."""
+    r0, lapse, t0, p0 = 6356766.0, -0.0065, 288.15, 101325.0
+    gas = 8314.32 / 28.9644
+    big_h = r0 * h / (r0 + h)
+    temp = t0 + lapse * big_h
+    pressure = p0 * (temp / t0) ** (-G0 / (gas * lapse))
+    return pressure / (gas * temp), np.sqrt(1.4 * gas * temp)

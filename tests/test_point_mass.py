@@ -20,6 +20,8 @@ from scipy.integrate import solve_ivp
 import jaxflight as jf
 from jaxflight._cli import main
 
+from .helpers import G0, isa_troposphere
+
 CASE = Path(jf.__file__).parent / "cases" / "point_mass_105mm.toml"
 RAW = tomllib.loads(CASE.read_text())
 MACH = np.array(RAW["aero"]["CD"]["mach"])
@@ -29,7 +31,6 @@ V0 = RAW["launch"]["muzzle_velocity"]
 ELEVATION = RAW["launch"]["elevation_mil"] * 2 * np.pi / 6400
 DURATION = RAW["run"]["duration"]
 TS = np.linspace(0.0, DURATION, int(round(DURATION / RAW["run"]["save_interval"])) + 1)
-G0 = 9.80665
 TIGHT = dict(rtol=1e-12, atol=1e-12)
 
 
@@ -44,22 +45,12 @@ def _run(v0=V0, elevation=ELEVATION, cd=CD, wind=(0.0, 0.0, 0.0), duration=DURAT
     return jf.simulate(jf.PointMass(), config, launch, duration=duration, ts=ts, **kw)
 
 
-def _isa_troposphere(h):
-    """ISA 1976 below 11 km, written out from the standard's constants."""
-    r0, lapse, t0, p0 = 6356766.0, -0.0065, 288.15, 101325.0
-    gas = 8314.32 / 28.9644
-    big_h = r0 * h / (r0 + h)
-    temp = t0 + lapse * big_h
-    pressure = p0 * (temp / t0) ** (-G0 / (gas * lapse))
-    return pressure / (gas * temp), np.sqrt(1.4 * gas * temp)
-
-
 def _scipy_reference(wind):
     area = np.pi * DIAMETER**2 / 4
     w = np.asarray(wind)
 
     def rhs(t, y):
-        rho, a = _isa_troposphere(y[1])
+        rho, a = isa_troposphere(y[1])
         air = y[3:] - w
         speed = np.linalg.norm(air)
         acc = -rho * area / (2 * MASS) * np.interp(speed / a, MACH, CD) * speed * air

@@ -1,13 +1,16 @@
 """Observation data of range or flight tests: format, validation, CSV and netCDF IO.
 
 The format is documented in `docs/identification.md`. In short: per flight, rows of
-`time` (s) — or `distance` (m) along the trajectory — and any of the channels
+`time` (s) — or `distance` (m) along the trajectory — and any of the observable channels
+of the flight's model (`AbstractModel.observable_channels`), e.g. for the yaw–roll models
 
 - `alpha` = Im ξ, `beta` = Re ξ (rad, non-rolling frame),
 - `roll_angle` (rad, unwrapped), `roll_rate` (rad/s),
 
-with optional per-row sigmas `sigma_<channel>` (same units). Each flight refers to a case
-(vehicle, flight condition, known coefficients): one shared case, or one per flight.
+and for the point mass the radar channels `x`, `y`, `z` (m) and `speed` (m/s), with
+optional per-row sigmas `sigma_<channel>` (same units). Each flight refers to a case
+(vehicle, flight condition, known coefficients, model): one shared case, or one per
+flight.
 """
 
 import csv
@@ -21,24 +24,64 @@ import numpy as np
 
 from .._case import Case, load_case, parse_case, to_toml
 from .._files import atomic_output
+from .._models import MODELS, AbstractYawRollModel
+from .._models.base import Quantity
 
-#: Observable channels, in the order used everywhere in the fitter.
-CHANNELS: tuple[str, ...] = ("alpha", "beta", "roll_angle", "roll_rate")
-CHANNEL_UNITS: dict[str, str] = {
-    "alpha": "rad",
-    "beta": "rad",
-    "roll_angle": "rad",
-    "roll_rate": "rad/s",
-}
+
+def _all_channels() -> dict[str, Quantity]:
+    """The observable channels of every fittable model, in registration order."""
+    out: dict[str, Quantity] = {}
+    for model in MODELS.values():
+        for name, q in model.observable_channels.items():
+            if name in out and out[name].unit != q.unit:
+                raise TypeError(
+                    f"Channel {name!r} has unit {q.unit!r} in model {model.name!r} but "
+                    f"{out[name].unit!r} in another; a channel name means one quantity."
+                )
+            out.setdefault(name, q)
+    return out
+
+
+#: The yaw–roll family's observable channels, in the order used in its fits.
+CHANNELS: tuple[str, ...] = tuple(AbstractYawRollModel.observable_channels)
+#: Every fittable model's channels (name → quantity): readers without a case accept these.
+ALL_CHANNELS: dict[str, Quantity] = _all_channels()
+#: Unit of every known channel.
+CHANNEL_UNITS: dict[str, str] = {c: q.unit for c, q in ALL_CHANNELS.items()}
 _TIME_COLUMNS = ("time", "distance")
 _OTHER_COLUMNS = ("flight", "case")
-_SIGMA_COLUMNS = tuple(f"sigma_{c}" for c in CHANNELS)
-KNOWN_COLUMNS: tuple[str, ...] = (
-    *_OTHER_COLUMNS,
-    *_TIME_COLUMNS,
-    *CHANNELS,
-    *_SIGMA_COLUMNS,
-)
+
+
+def check_fittable(model) -> None:
+    """`ValueError` naming the model when it declares no observable channels."""
+    if not model.observable_channels:
+        ok = [n for n, m in MODELS.items() if m.observable_channels]
+        raise ValueError(
+            f"Model {model.name!r} cannot be fitted: it declares no observable channels "
+            f"(`observable_channels` of the model contract). Models that can: {', '.join(ok)}."
+        )
+
+
+def model_channels(case: Case | None) -> tuple[str, ...]:
+    """The observable channels of the case's model (all known channels without a case).
+
+    Raises `ValueError` naming the model when it cannot be fitted.
+    """
+    if case is None:
+        return tuple(ALL_CHANNELS)
+    model = case.model()
+    check_fittable(model)
+    return tuple(model.observable_channels)
+
+
+def known_columns(channels: Sequence[str]) -> tuple[str, ...]:
+    """The columns an observation file may have for these channels."""
+    return (
+        *_OTHER_COLUMNS,
+        *_TIME_COLUMNS,
+        *channels,
+        *(f"sigma_{c}" for c in channels),
+    )
 
 
 #: Columns that other jaxflight writers add (`simulate --out`) and readers skip: derived
@@ -54,6 +97,8 @@ _UNIT_FACTORS = {
     "deg/s": ("rad/s", math.pi / 180),
     "s": ("s", 1.0),
     "m": ("m", 1.0),
+    "km": ("m", 1000.0),
+    "m/s": ("m/s", 1.0),
 }
 
 
@@ -65,7 +110,7 @@ def column_unit(name: str) -> str:
     return CHANNEL_UNITS.get(base, "1")
 
 
-def _split_header(src: str, h: str) -> tuple[str, float | None]:
+def _split_header(src: str, h: str, known: Sequence[str]) -> tuple[str, float | None]:
     """`alpha[deg]` → (`alpha`, factor to rad); a bare `alpha` → (`alpha`, None)."""
     h = h.strip()
     if not h.endswith("]") or "[" not in h:
@@ -74,7 +119,7 @@ def _split_header(src: str, h: str) -> tuple[str, float | None]:
     name, unit = name.strip(), unit.strip()
     if name in _OTHER_COLUMNS or name in IGNORED_COLUMNS:
         return name, None
-    want = column_unit(name) if name in KNOWN_COLUMNS else None
+    want = column_unit(name) if name in known else None
     if want is None:
         return name, None
     got = _UNIT_FACTORS.get(unit)
@@ -100,7 +145,10 @@ class FlightData:
     - `name`: flight label (string).
     - `time`: observation times, s, strictly increasing, shape (n,). The fit's initial
       state of this flight refers to `time[0]`.
-    - `values`: channel name → observed values, shape (n,) (units in `CHANNEL_UNITS`).
+    - `values`: channel name → observed values, shape (n,): the observable channels of
+      the flight's model (`AbstractModel.observable_channels`, in their units; any known
+      model's channels when the flight has no case of its own, checked against the
+      shared case's model by [`jaxflight.RangeData`][]).
       With `missing="mask"` at read time a NaN marks an unobserved value.
     - `sigma`: channel name → per-row standard deviations, shape (n,) (same units);
       channels without an entry get their sigma from the fit's `sigma=` argument or
@@ -124,15 +172,18 @@ class FlightData:
         if time.ndim != 1 or time.size < 2:
             raise ObservationError(f"{where}: needs at least 2 observation times, got {time.size}.")
         _check_times(where, time)
+        allowed = model_channels(self.case)
         if not self.values:
             raise ObservationError(
-                f"{where}: no observed channel; give at least one of {', '.join(CHANNELS)}."
+                f"{where}: no observed channel; give at least one of {', '.join(allowed)}."
             )
         values, sigma = {}, {}
         for table, out in ((self.values, values), (self.sigma, sigma)):
             for ch, v in table.items():
-                if ch not in CHANNELS:
-                    raise ObservationError(_unknown(where, ch, CHANNELS, "channel"))
+                if ch not in allowed:
+                    raise ObservationError(
+                        _unknown(where, ch, allowed, "channel") + _model_note(self.case)
+                    )
                 arr = np.asarray(v, dtype=float)
                 if arr.ndim == 0:
                     arr = np.full(time.shape, float(arr))
@@ -155,8 +206,8 @@ class FlightData:
 
     @property
     def channels(self) -> tuple[str, ...]:
-        """The observed channels, in `CHANNELS` order."""
-        return tuple(c for c in CHANNELS if c in self.values)
+        """The observed channels, in the order of the model's `observable_channels`."""
+        return tuple(c for c in ALL_CHANNELS if c in self.values)
 
     @property
     def num_observations(self) -> int:
@@ -188,6 +239,15 @@ class RangeData:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ObservationError(f"{self.source}: duplicate flight names {dup}.")
+        for f in flights:
+            if f.case is None and self.case is not None:
+                allowed = model_channels(self.case)
+                for ch in f.values:
+                    if ch not in allowed:
+                        raise ObservationError(
+                            _unknown(f"{self.source}: flight {f.name!r}", ch, allowed, "channel")
+                            + _model_note(self.case)
+                        )
         object.__setattr__(self, "flights", flights)
 
     def __len__(self) -> int:
@@ -200,9 +260,9 @@ class RangeData:
 
     @property
     def channels(self) -> tuple[str, ...]:
-        """Channels observed in any flight, in `CHANNELS` order."""
+        """Channels observed in any flight, in the models' `observable_channels` order."""
         got = {c for f in self.flights for c in f.channels}
-        return tuple(c for c in CHANNELS if c in got)
+        return tuple(c for c in ALL_CHANNELS if c in got)
 
     def case_of(self, flight: FlightData) -> Case:
         """The case that applies to `flight`."""
@@ -224,6 +284,12 @@ def _rows(idx, offset=0, limit=12) -> str:
     idx = [int(i) + offset for i in idx]
     s = ", ".join(map(str, idx[:limit]))
     return s + (f", ... ({len(idx)} in all)" if len(idx) > limit else "")
+
+
+def _model_note(case: Case | None) -> str:
+    if case is None:
+        return ""
+    return f" (the observable channels of model {case.run.model!r})"
 
 
 def _unknown(where, name, allowed, what):
@@ -265,6 +331,11 @@ def _apply_missing(where, values, rows, missing):
 
 def _distance_to_time(case: Case, distance):
     """Time (s) from distance along the trajectory (m), with the case's speed history."""
+    if not hasattr(case.config, "nondimensional"):
+        raise ObservationError(
+            f"A 'distance' column needs a yaw–roll case (its speed history converts distance "
+            f"to time); model {case.run.model!r} observations need a 'time' column (s)."
+        )
     params = case.config.nondimensional()
     return np.asarray(params.time_of(np.asarray(distance) / float(params.diameter)))
 
@@ -323,11 +394,14 @@ def read_csv(
 
     - `path`: CSV file. Lines starting with `#` are comments. The header names the
       columns (any order): `flight` (optional; absent = one flight), `time` (s) or
-      `distance` (m), any of `alpha`, `beta`, `roll_angle` (rad), `roll_rate` (rad/s),
-      optional `sigma_<channel>` (per-row sigmas, same units) and optional `case` (path
-      of a per-flight case file, relative to the CSV; constant within a flight).
+      `distance` (m), any of the observable channels of the case's model (yaw–roll:
+      `alpha`, `beta`, `roll_angle` (rad), `roll_rate` (rad/s); point mass: `x`, `y`, `z`
+      (m), `speed` (m/s)), optional `sigma_<channel>` (per-row sigmas, same units) and
+      optional `case` (path of a per-flight case file, relative to the CSV; constant
+      within a flight).
     - `case`: the shared [`jaxflight.Case`][] (needed for flights without a `case` column
-      and to convert `distance` to time).
+      and to convert `distance` to time); its model's channels are the accepted columns
+      (without it, any fittable model's).
     - `missing`: `"error"` (default) reports NaN/empty observations with their rows;
       `"mask"` keeps them as unobserved values. Rows are never dropped silently.
 
@@ -345,13 +419,15 @@ def read_csv(
         raise ObservationError(f"{src}: empty file (no header).")
     reader = csv.reader([ln for _, ln in lines])
     rows = list(reader)
-    split = [_split_header(src, h) for h in rows[0]]
+    channels = model_channels(case)
+    known = known_columns(channels)
+    split = [_split_header(src, h, known) for h in rows[0]]
     header = [h for h, _ in split]
     factors = {h: f for h, f in split if f is not None}
     header_line = lines[0][0]
     for h in header:
-        if h not in KNOWN_COLUMNS and h not in IGNORED_COLUMNS:
-            raise ObservationError(_unknown(src, h, KNOWN_COLUMNS, "column"))
+        if h not in known and h not in IGNORED_COLUMNS:
+            raise ObservationError(_unknown(src, h, known, "column") + _model_note(case))
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
         raise ObservationError(f"{src}: duplicate columns {dup}.")
@@ -361,13 +437,13 @@ def read_csv(
             f"{src}: need exactly one of the columns 'time' (s) or 'distance' (m); got "
             f"{tcols or 'neither'} in header {header}."
         )
-    chans = [c for c in CHANNELS if c in header]
+    chans = [c for c in channels if c in header]
     if not chans:
         raise ObservationError(
-            f"{src}: no observation column; give at least one of {', '.join(CHANNELS)} "
+            f"{src}: no observation column; give at least one of {', '.join(channels)} "
             f"(header: {header})."
         )
-    for sc in _SIGMA_COLUMNS:
+    for sc in (f"sigma_{c}" for c in channels):
         if sc in header and sc[len("sigma_") :] not in header:
             raise ObservationError(f"{src}: column {sc!r} without the channel it belongs to.")
     col = {h: i for i, h in enumerate(header)}
@@ -491,7 +567,7 @@ def write_netcdf(data: RangeData, path: str | Path) -> None:
         variables[c] = (
             ("flight", "station"),
             pad(lambda f, c=c: f.values.get(c)),
-            {"units": CHANNEL_UNITS[c], "long_name": f"observed {_LONG_NAMES[c]}"},
+            {"units": CHANNEL_UNITS[c], "long_name": f"observed {ALL_CHANNELS[c].doc}"},
         )
         if any(c in f.sigma for f in data.flights):
             variables[f"sigma_{c}"] = (
@@ -517,14 +593,6 @@ def write_netcdf(data: RangeData, path: str | Path) -> None:
             ds.to_netcdf(tmp, engine="netcdf4")
         except RuntimeError as e:  # netCDF/HDF library errors
             raise OSError(f"{path}: netCDF write failed: {e}") from e
-
-
-_LONG_NAMES = {
-    "alpha": "angle of attack alpha = Im(xi), non-rolling frame",
-    "beta": "angle of sideslip beta = Re(xi), non-rolling frame",
-    "roll_angle": "roll angle phi (unwrapped)",
-    "roll_rate": "roll rate p",
-}
 
 
 def _versions() -> dict:
@@ -573,12 +641,16 @@ def read_netcdf(path: str | Path, case: Case | None = None, *, missing: str = "e
             "by `jaxflight synth`/`simulate` or a CSV file."
         ) from None
     ds = ds.drop_vars([v for v in IGNORED_COLUMNS if v in ds.variables])
+    if case is None and "case" in ds.attrs:
+        case = parse_case(str(ds.attrs["case"]), source=f"{src}:case")
+    channels = model_channels(case)
+    known = known_columns(channels)
     for v in ds.data_vars:
-        if v not in KNOWN_COLUMNS:
-            raise ObservationError(_unknown(src, str(v), KNOWN_COLUMNS, "variable"))
+        if v not in known:
+            raise ObservationError(_unknown(src, str(v), known, "variable") + _model_note(case))
     for v in list(ds.variables):
         unit = ds[v].attrs.get("units")
-        if str(v) in KNOWN_COLUMNS and str(v) not in _OTHER_COLUMNS and unit is not None:
+        if str(v) in known and str(v) not in _OTHER_COLUMNS and unit is not None:
             got = _UNIT_FACTORS.get(str(unit).strip())
             want = column_unit(str(v))
             if got is None or got[0] != want:
@@ -591,13 +663,11 @@ def read_netcdf(path: str | Path, case: Case | None = None, *, missing: str = "e
                 ds[v] = ds[v] * got[1]
     if "time" not in ds:
         raise ObservationError(f"{src}: no 'time' variable (s).")
-    chans = [c for c in CHANNELS if c in ds]
+    chans = [c for c in channels if c in ds]
     if not chans:
         raise ObservationError(
-            f"{src}: no observation variable; give one of {', '.join(CHANNELS)}."
+            f"{src}: no observation variable; give one of {', '.join(channels)}."
         )
-    if case is None and "case" in ds.attrs:
-        case = parse_case(str(ds.attrs["case"]), source=f"{src}:case")
     time = np.atleast_2d(np.asarray(ds["time"].values, dtype=float))
     names = (
         [str(x) for x in ds["flight"].values]
@@ -663,7 +733,8 @@ def from_arrays(
     names: Sequence[str] | None = None,
     sigma: Sequence[Mapping[str, np.ndarray]] | None = None,
 ) -> RangeData:
-    """Build [`jaxflight.RangeData`][] from per-flight arrays (times in s, channels in rad, rad/s)."""
+    """Build [`jaxflight.RangeData`][] from per-flight arrays (times in s, channels in their
+    units: rad, rad/s for the yaw–roll channels, m, m/s for the point mass's)."""
     nf = len(time)
     names = [str(i + 1) for i in range(nf)] if names is None else [str(n) for n in names]
     sigma = [{}] * nf if sigma is None else sigma

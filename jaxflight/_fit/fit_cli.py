@@ -9,7 +9,7 @@ from pathlib import Path
 from .._aerodynamics import COEFFICIENT_DOCS
 from .._case import load_case
 from .cli_parsing import angle, key_values
-from .data import CHANNELS
+from .data import ALL_CHANNELS
 from .fitter import LOSSES, fit
 from .problem import FREE_NAMES
 
@@ -110,7 +110,7 @@ def _parse(args):
             _float(hi, f"--bounds {k} (high)") if hi.strip() else None,
         )
     sigma = {
-        k: angle(v) for k, v in key_values(args.sigma, what="--sigma", allowed=CHANNELS).items()
+        k: angle(v) for k, v in key_values(args.sigma, what="--sigma", allowed=ALL_CHANNELS).items()
     }
     return free, guess, bounds, sigma
 

@@ -8,14 +8,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._case import Case
-from .._models import MODELS, AbstractModel, AbstractYawRollModel
-from .._parameters import Configuration
+from .._models import MODELS, AbstractModel
 from . import levenberg_marquardt as lm
-from .data import CHANNELS, RangeData
+from .data import RangeData
 from .initial_guess import guess_initial_state, noise_scale
 from .problem import (
     NUISANCE_NAMES,
     build_problem,
+    check_channels,
     coefficient_values,
     expand_free,
     predict_and_jacobian_batch,
@@ -38,22 +38,24 @@ def _robust_weights(u, loss, c):
     return np.ones_like(u)
 
 
-def _periods(data, cases, names, theta0, nuisance0):
-    """Fastest epicyclic period (s) per flight at the starting coefficients and spin."""
+def _periods(model, cases, names, theta0, nuisance0):
+    """The model's time scale (s) per flight at the starting values, or `None`."""
     out = []
-    for f, case, nu in zip(data.flights, cases, nuisance0):
-        cfg = _config_with(case.config, names, theta0)
-        params = cfg.nondimensional()
-        pbar = nu[5] * float(params.diameter) / float(params.speed)
-        w = max(abs(float(x)) for x in params.epicyclic_rates(pbar))
-        omega = max(w, 1e-12) * float(params.speed) / float(params.diameter)
-        out.append(2 * np.pi / omega)
+    for case, nu in zip(cases, nuisance0):
+        scale = model.fit_time_scale(_config_with(model, case.config, names, theta0), nu)
+        if scale is None:
+            return None
+        out.append(scale)
     return np.array(out)
 
 
-def _config_with(config: Configuration, names, theta):
-    aero = with_coefficients(config.aero, names, jnp.asarray(theta))
-    return Configuration(vehicle=config.vehicle, flight=config.flight, aero=aero)
+def _fit_times(model, flight):
+    """The flight's observation times from the model's fit time origin, s."""
+    return flight.time if model.fit_time_origin == "launch" else flight.time - flight.time[0]
+
+
+def _config_with(model, config, names, theta):
+    return with_coefficients(model, config, names, jnp.asarray(theta))
 
 
 def fit(
@@ -83,7 +85,10 @@ def fit(
 
     A multi-flight output-error (maximum-likelihood, Gaussian noise) fit, as aeroballistic
     ranges reduce data: the free coefficients are shared by all flights; each flight's
-    initial state `(ξ₀, ξ̇₀, φ₀, p₀)` at its first station is a nuisance parameter. The
+    initial state (the model's `nuisance_parameters`; yaw–roll models: `(ξ₀, ξ̇₀, φ₀, p₀)`
+    at its first station, point mass: muzzle velocity and elevation) is a nuisance
+    parameter. The observations are the model's `observable_channels` (yaw–roll: `alpha`,
+    `beta`, `roll_angle`, `roll_rate`; point mass: radar `x`, `y`, `z`, `speed`). The
     model is integrated exactly ([`jaxflight.simulate`][]) and the Jacobian is exact
     (forward-mode autodiff through the ODE solve).
 
@@ -94,12 +99,14 @@ def fit(
       in `[aero]`); default `data.case`. Flights with their own case use it for the
       known coefficients.
     - `free`: coefficients to fit, by case key (`jaxflight.COEFFICIENT_NAMES`, plus
-      `trim` for the complex trim angle, fitted as `trim_re`, `trim_im`).
+      `trim` for the complex trim angle, fitted as `trim_re`, `trim_im`, and
+      `<key>_factor` for a multiplier of the case's value or Mach table, starting at 1).
+      The model must have the coefficient (point mass: `CD`, `CD_factor`).
     - `guess`: starting values overriding the case's `[aero]` values.
     - `bounds`: name → `(lower, upper)` (either may be `None`); steps are projected onto
       the box.
     - `model`: model instance or name (default the case's `[run] model`).
-    - `sigma`: channel → σ (rad, rad/s) for channels without per-row sigmas in the data.
+    - `sigma`: channel → σ (the channel's unit) for channels without per-row sigmas.
       Channels with neither get σ estimated from the residuals (per channel, pooled over
       flights), iterated with the fit: the maximum-likelihood estimate of the noise.
     - `loss`: `"l2"` (least squares), or `"huber"` / `"cauchy"` for data with outliers,
@@ -109,9 +116,11 @@ def fit(
       `n_starts − 1` starts with each free coefficient scaled by `1 + start_spread·U(−1, 1)`;
       all starts run batched (vmapped) and the lowest cost wins.
     - `windows`: the data window grows in stages to avoid the local minima of long
-      oscillatory records: `"auto"` uses 1.5, 3, 6, … fastest epicyclic periods (at the
-      starting coefficients) and then all the data; or explicit window lengths, s. A
-      first stage fits only the initial states on the first window.
+      oscillatory records: `"auto"` uses 1.5, 3, 6, … of the model's shortest period
+      (`fit_time_scale`; yaw–roll: the fastest epicyclic period at the starting
+      coefficients; none for the point mass: all the data at once) and then all the data;
+      or explicit window lengths, s. A first stage fits only the initial states on the
+      first window.
     - `max_iter`: LM iterations per stage; `reweight_iter`: passes of noise/robust
       reweighting in the final stage.
     - `rtol`, `atol`, `max_steps`, `aoa_limit`: integration settings (defaults: these
@@ -142,13 +151,8 @@ def fit(
         if model not in MODELS:
             raise ValueError(f"Unknown model {model!r}; known: {', '.join(MODELS)}.")
         model = MODELS[model]()
-    if not isinstance(model, AbstractYawRollModel):
-        raise ValueError(
-            f"`fit` identifies yaw–roll coefficients from angle-of-attack histories; model "
-            f"{model.name!r} is not a yaw–roll model (use coupled, prescribed_roll, "
-            "induced_roll or linear)."
-        )
-    theta0 = coefficient_values(shared.config.aero, names)
+    check_channels(model, data.flights)
+    theta0 = coefficient_values(model, shared.config, names)
     guess = dict(guess or {})
     for key, value in guess.items():
         target = ("trim_re", "trim_im") if key == "trim" else (key,)
@@ -190,12 +194,15 @@ def fit(
         aoa_limit=shared.run.aoa_limit if aoa_limit is None else aoa_limit,
     )
     nf, k = len(data.flights), len(names)
+    channels = tuple(model.observable_channels)
+    nuisance_names = tuple(model.nuisance_parameters)
+    q = len(nuisance_names)
     nuisance0 = np.stack(
         [
-            guess_initial_state(f, c, _config_with(c.config, names, theta0))
+            guess_initial_state(model, f, c, _config_with(model, c.config, names, theta0))
             for f, c in zip(data.flights, cases)
         ]
-    )
+    ).reshape(nf, q)
 
     # Flattened observed rows: everything below works on these m rows.
     observed = np.asarray(problem.observed)
@@ -203,24 +210,24 @@ def fit(
     y = np.asarray(problem.obs).ravel()[rows]
     has_sigma = np.asarray(problem.has_sigma).ravel()[rows]
     inv_sigma_given = np.asarray(problem.inv_sigma).ravel()[rows]
-    chan_of_row = np.broadcast_to(np.arange(len(CHANNELS))[None, :, None], observed.shape).ravel()[
+    chan_of_row = np.broadcast_to(np.arange(len(channels))[None, :, None], observed.shape).ravel()[
         rows
     ]
     flight_of_row = np.broadcast_to(np.arange(nf)[:, None, None], observed.shape).ravel()[rows]
     time_of_row = np.broadcast_to(np.asarray(problem.times)[:, None, :], observed.shape).ravel()[
         rows
     ]
-    estimated = [c for j, c in enumerate(CHANNELS) if np.any((chan_of_row == j) & ~has_sigma)]
-    m, n = rows.size, k + 6 * nf
+    estimated = [c for j, c in enumerate(channels) if np.any((chan_of_row == j) & ~has_sigma)]
+    m, n = rows.size, k + q * nf
     if m <= n:
         raise ValueError(
-            f"Only {m} observations for {n} parameters ({k} coefficients + 6 initial-state values "
-            "per flight): add stations or channels, or free fewer coefficients."
+            f"Only {m} observations for {n} parameters ({k} coefficients + {q} initial-state "
+            "values per flight): add stations or channels, or free fewer coefficients."
         )
 
     # Starting noise levels for channels without sigma: from fourth differences of the data.
     sigma_est = {}
-    for j, c in enumerate(CHANNELS):
+    for j, c in enumerate(channels):
         if c in estimated:
             vals = [noise_scale(f.values[c]) for f in data.flights if c in f.values]
             vals = [v for v in vals if np.isfinite(v) and v > 0]
@@ -228,7 +235,7 @@ def fit(
 
     def base_weights(sig):
         inv = inv_sigma_given.copy()
-        for j, c in enumerate(CHANNELS):
+        for j, c in enumerate(channels):
             sel = (chan_of_row == j) & ~has_sigma
             if np.any(sel):
                 inv[sel] = 1.0 / sig[c]
@@ -241,42 +248,42 @@ def fit(
         starts.append(np.clip(theta0 * (1 + start_spread * rng.uniform(-1, 1, k)), lower, upper))
     b = len(starts)
     x0 = np.stack([np.concatenate([s, nuisance0.ravel()]) for s in starts])
-    lo_all = np.concatenate([lower, np.full(6 * nf, -np.inf)])
-    hi_all = np.concatenate([upper, np.full(6 * nf, np.inf)])
+    lo_all = np.concatenate([lower, np.full(q * nf, -np.inf)])
+    hi_all = np.concatenate([upper, np.full(q * nf, np.inf)])
 
     def evaluate(x):
         theta = jnp.asarray(x[:, :k])
-        nuis = jnp.asarray(x[:, k:].reshape(b, nf, 6))
+        nuis = jnp.asarray(x[:, k:].reshape(b, nf, q))
         pred, j_th, j_nu, codes = predict_and_jacobian_batch(problem, theta, nuis)
         pred = np.asarray(pred).reshape(b, -1)[:, rows]
         j_th = np.asarray(j_th).reshape(b, -1, k)[:, rows]
-        j_nu = np.asarray(j_nu).reshape(b, nf, -1, 6)
+        j_nu = np.asarray(j_nu).reshape(b, nf, -1, q)
         jac = np.zeros((b, m, n))
         jac[:, :, :k] = j_th
-        full_nu = j_nu.reshape(b, nf * len(CHANNELS) * problem.times.shape[1], 6)[:, rows]
+        full_nu = j_nu.reshape(b, nf * len(channels) * problem.times.shape[1], q)[:, rows]
         for f in range(nf):
             sel = flight_of_row == f
-            jac[:, sel, k + 6 * f : k + 6 * f + 6] = full_nu[:, sel]
+            jac[:, sel, k + q * f : k + q * f + q] = full_nu[:, sel]
         ok = np.all(np.asarray(codes) == 0, axis=1) & np.all(np.isfinite(pred), axis=1)
         return pred, jac, ok
 
     # Stage windows (s, relative to each flight's first station).
-    spans = np.array([f.time[-1] - f.time[0] for f in data.flights])
+    spans = np.array([_fit_times(model, f)[-1] for f in data.flights])
     if isinstance(windows, str):
         if windows != "auto":
             raise ValueError(
                 f"`windows` must be 'auto' or a list of lengths in s, got {windows!r}."
             )
-        per = _periods(data, cases, names, theta0, nuisance0)
+        per = _periods(model, cases, names, theta0, nuisance0)
         lengths, w_ = [], 1.5
-        while np.any(w_ * per < spans):
+        while per is not None and np.any(w_ * per < spans):
             lengths.append(w_ * per)
             w_ *= 2
     else:
         lengths = [np.full(nf, float(w)) for w in windows if float(w) < spans.max()]
     lengths.append(spans + 1.0)
     active_all = np.ones(n, bool)
-    active_nuis = np.concatenate([np.zeros(k, bool), np.ones(6 * nf, bool)])
+    active_nuis = np.concatenate([np.zeros(k, bool), np.ones(q * nf, bool)])
 
     sig = dict(sigma_est)
     robust = np.ones((b, m))
@@ -293,7 +300,7 @@ def fit(
         res = state.pred - y[None, :]
         new_sig = dict(sig)
         dof_factor = max(1.0 - n / max(np.sum(inwin), 1), 0.05)
-        for j, c in enumerate(CHANNELS):
+        for j, c in enumerate(channels):
             if c not in estimated:
                 continue
             sel = inwin & (chan_of_row == j) & ~has_sigma
@@ -387,7 +394,7 @@ def fit(
                 "the best start is reported."
             )
     sigma_used = {}
-    for j, c in enumerate(CHANNELS):
+    for j, c in enumerate(channels):
         sel = chan_of_row == j
         if not np.any(sel):
             continue
@@ -409,9 +416,9 @@ def fit(
     times, obs_list, pred_list = [], [], []
     for i, f in enumerate(data.flights):
         nobs = f.time.size
-        times.append(f.time - f.time[0])
+        times.append(_fit_times(model, f))
         obs_list.append({c: f.values[c] for c in f.channels})
-        pred_list.append({c: pred_full[i, CHANNELS.index(c), :nobs] for c in f.channels})
+        pred_list.append({c: pred_full[i, channels.index(c), :nobs] for c in f.channels})
     rms, rms_c, theil, theil_c = fit_quality(data, times, obs_list, pred_list)
 
     return FitResult(
@@ -420,8 +427,10 @@ def fit(
         std_errors={nm: float(se_all[i]) for i, nm in enumerate(names)},
         covariance=cov[:k, :k],
         correlation=corr,
-        initial_states=x[k:].reshape(nf, 6),
-        initial_std_errors=se_all[k:].reshape(nf, 6),
+        initial_states=x[k:].reshape(nf, q),
+        initial_std_errors=se_all[k:].reshape(nf, q),
+        initial_state_names=nuisance_names,
+        initial_state_units=tuple(u.unit for u in model.nuisance_parameters.values()),
         converged=converged,
         iterations=int(state.iterations[best]),
         cost=float(state.cost[best]),

@@ -1,12 +1,10 @@
 """The output-error model of a multi-flight fit: predictions and their exact Jacobian.
 
-Parameters are the shared free coefficients `theta` (k,) and, per flight, the initial
-state in direct form `nuisance[f] = (Re ξ₀, Im ξ₀, Re ξ̇₀, Im ξ̇₀, φ₀, p₀)` (rad,
-rad/s) at the flight's first observation time. Direct rather than modal: the modal
-phases are undefined at zero amplitude and the modal frequencies depend on C_mα, which
-would couple the nuisance parameters to the coefficients being fitted; ξ₀, ξ̇₀, φ₀, p₀
-are what the first stations measure, so the local fit of the early motion gives them
-directly and the Jacobian columns stay well scaled.
+Parameters are the shared free coefficients `theta` (k,) and, per flight, the model's
+nuisance initial-state values `nuisance[f]` (q,) (`AbstractModel.nuisance_parameters`;
+for the yaw–roll models the direct initial state `(Re ξ₀, Im ξ₀, Re ξ̇₀, Im ξ̇₀, φ₀, p₀)`,
+rad, rad/s, at the flight's first observation time). Predictions are the model's
+`observable_channels` (`AbstractModel.channel_values`) at the observation times.
 """
 
 from collections.abc import Sequence
@@ -16,27 +14,30 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float, Int, PyTree
 
-from .._aerodynamics import COEFFICIENT_NAMES, AbstractCoefficient, Aerodynamics
-from .._initial import DirectInitialState
-from .._models import AbstractModel
-from .._parameters import Configuration
+from .._aerodynamics import COEFFICIENT_NAMES, AbstractCoefficient
+from .._case import FACTOR_SUFFIX, scaled_coefficient
+from .._models import AbstractModel, AbstractYawRollModel
+from .._results import RESULTS
 from .._simulate import simulate
-from .data import CHANNELS
+from .data import check_fittable
 
-#: Names the fitter accepts in `free`: the case keys, and `trim` (two real parameters).
-FREE_NAMES: tuple[str, ...] = (*COEFFICIENT_NAMES, "trim")
-#: Names of the per-flight nuisance parameters (direct initial state), with units.
-NUISANCE_NAMES: tuple[str, ...] = (
-    "xi_re",
-    "xi_im",
-    "xi_rate_re",
-    "xi_rate_im",
-    "roll_angle",
-    "roll_rate",
+#: Names the fitter accepts in `free`: the case keys, `trim` (two real parameters) and
+#: `<key>_factor`, a multiplier of the case's value or Mach table of `<key>` (from 1).
+FREE_NAMES: tuple[str, ...] = (
+    *COEFFICIENT_NAMES,
+    "trim",
+    *(n + FACTOR_SUFFIX for n in COEFFICIENT_NAMES),
 )
-NUISANCE_UNITS: tuple[str, ...] = ("rad", "rad", "rad/s", "rad/s", "rad", "rad/s")
+#: Names of the yaw–roll family's per-flight nuisance parameters (direct initial state).
+NUISANCE_NAMES: tuple[str, ...] = tuple(AbstractYawRollModel.nuisance_parameters)
+NUISANCE_UNITS: tuple[str, ...] = tuple(
+    q.unit for q in AbstractYawRollModel.nuisance_parameters.values()
+)
+#: Result codes of a usable prediction: the run reached the last observation (a
+#: trajectory that has not landed by then ends with `max_duration`).
+_OK_RESULTS = (int(RESULTS.successful), int(RESULTS.max_duration))
 
 
 def expand_free(free: Sequence[str]) -> tuple[str, ...]:
@@ -62,15 +63,21 @@ def expand_free(free: Sequence[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def coefficient_values(aero: Aerodynamics, names: Sequence[str]) -> np.ndarray:
-    """Current values of the named parameters in `aero` (plain numbers only)."""
+def coefficient_values(model: AbstractModel, config, names: Sequence[str]) -> np.ndarray:
+    """Current values of the named parameters in `config` (plain numbers only)."""
     out = []
     for n in names:
         if n in ("trim_re", "trim_im"):
-            t = complex(np.asarray(aero.trim))
+            t = complex(np.asarray(model.fit_coefficient(config, "trim")))
             out.append(t.real if n == "trim_re" else t.imag)
             continue
-        v = getattr(aero, n)
+        if n.endswith(FACTOR_SUFFIX):
+            base = n.removesuffix(FACTOR_SUFFIX)
+            if model.fit_coefficient(config, base) is None:
+                raise ValueError(f"Cannot fit {n!r}: the case leaves {base!r} unset (None).")
+            out.append(1.0)
+            continue
+        v = model.fit_coefficient(config, n)
         if v is None:
             raise ValueError(
                 f"Cannot fit {n!r}: the case leaves it unset (None); give a starting value in "
@@ -79,37 +86,45 @@ def coefficient_values(aero: Aerodynamics, names: Sequence[str]) -> np.ndarray:
         if isinstance(v, AbstractCoefficient):
             raise ValueError(
                 f"Cannot fit {n!r}: the case gives it as a Mach table; fit a constant (replace the "
-                "table by a number) or hold it fixed."
+                f"table by a number), fit the table's scale `{n}{FACTOR_SUFFIX}`, or hold it fixed."
             )
         out.append(float(np.asarray(v)))
     return np.asarray(out, dtype=float)
 
 
-def with_coefficients(aero: Aerodynamics, names: Sequence[str], theta) -> Aerodynamics:
-    """`aero` with the named parameters set from the vector `theta` (traceable)."""
+def with_coefficients(model: AbstractModel, config, names: Sequence[str], theta):
+    """`config` with the named parameters set from the vector `theta` (traceable)."""
     changes = {}
     trim = None
     for i, n in enumerate(names):
+        if n in ("trim_re", "trim_im"):
+            nominal = jnp.asarray(model.fit_coefficient(config, "trim"))
         if n == "trim_re":
-            trim = (theta[i], trim[1] if trim else jnp.imag(jnp.asarray(aero.trim)))
+            trim = (theta[i], trim[1] if trim else jnp.imag(nominal))
         elif n == "trim_im":
-            trim = (trim[0] if trim else jnp.real(jnp.asarray(aero.trim)), theta[i])
+            trim = (trim[0] if trim else jnp.real(nominal), theta[i])
+        elif n.endswith(FACTOR_SUFFIX):
+            base = n.removesuffix(FACTOR_SUFFIX)
+            nominal = changes.get(base, model.fit_coefficient(config, base))
+            changes[base] = scaled_coefficient(nominal, theta[i])
         else:
             changes[n] = theta[i]
     if trim is not None:
         changes["trim"] = trim[0] + 1j * trim[1]
-    return aero.replace(**changes)
+    return model.with_fit_coefficients(config, changes)
 
 
 class FitProblem(eqx.Module):
     """Arrays of a multi-flight fit, padded to a common number of stations.
 
-    **Fields** (`F` flights, `C = len(CHANNELS)` channels, `n` stations):
+    **Fields** (`F` flights, `C` the model's observable channels, `n` stations):
 
     - `configs`: the per-flight [`jaxflight.Configuration`][]s stacked along a leading
       axis (known coefficients; the free ones are overwritten by `theta`).
-    - `times`: observation times relative to each flight's first station, s, (F, n);
-      padding repeats the last time.
+    - `times`: observation times, s, (F, n), from the model's `fit_time_origin` (each
+      flight's first station, or the launch); padding repeats the last time.
+    - `initials`: the per-flight initial states of the cases, stacked (the fields the
+      nuisance values do not set).
     - `obs`: observations (F, C, n), 0 where unobserved.
     - `observed`: (F, C, n) bool, False for padding, missing values and absent channels.
     - `inv_sigma`: (F, C, n), 1/σ where σ was given, else 0 (see `has_sigma`).
@@ -118,7 +133,8 @@ class FitProblem(eqx.Module):
       `max_steps`, `aoa_limit`.
     """
 
-    configs: Configuration
+    configs: PyTree
+    initials: PyTree
     times: Float[Array, "F n"]
     obs: Float[Array, "F C n"]
     observed: Array
@@ -141,15 +157,10 @@ class FitProblem(eqx.Module):
         return len(self.names)
 
 
-def _predict_one(problem: FitProblem, config, times, theta, nuis):
-    aero = with_coefficients(config.aero, problem.names, theta)
-    cfg = Configuration(vehicle=config.vehicle, flight=config.flight, aero=aero)
-    initial = DirectInitialState(
-        xi=nuis[0] + 1j * nuis[1],
-        xi_rate=nuis[2] + 1j * nuis[3],
-        roll_angle=nuis[4],
-        roll_rate=nuis[5],
-    )
+def _predict_one(problem: FitProblem, config, initial, times, theta, nuis):
+    model = problem.model
+    cfg = with_coefficients(model, config, problem.names, theta)
+    initial = model.initial_from_nuisance(nuis, initial)
     sol = simulate(
         problem.model,
         cfg,
@@ -162,13 +173,14 @@ def _predict_one(problem: FitProblem, config, times, theta, nuis):
         aoa_limit=problem.aoa_limit,
         adjoint=diffrax.ForwardMode(),
     )
-    pred = jnp.stack([sol.alpha, sol.beta, sol.roll_angle, sol.roll_rate])
-    return pred, sol.result
+    pred = model.channel_values(sol)
+    ok = jnp.any(jnp.asarray(sol.result) == jnp.asarray(_OK_RESULTS))
+    return pred, jnp.where(ok, 0, sol.result)
 
 
-def _predict_jac_one(problem, config, times, theta, nuis):
+def _predict_jac_one(problem, config, initial, times, theta, nuis):
     def f(th, nu):
-        pred, code = _predict_one(problem, config, times, th, nu)
+        pred, code = _predict_one(problem, config, initial, times, th, nu)
         return pred, (pred, code)
 
     (j_th, j_nu), (pred, code) = jax.jacfwd(f, argnums=(0, 1), has_aux=True)(theta, nuis)
@@ -177,28 +189,31 @@ def _predict_jac_one(problem, config, times, theta, nuis):
 
 @eqx.filter_jit
 def predict(problem: FitProblem, theta, nuisance):
-    """Model predictions (F, C, n) and result codes (F,) at `theta` (k,), `nuisance` (F, 6)."""
-    return jax.vmap(_predict_one, in_axes=(None, 0, 0, None, 0))(
-        problem, problem.configs, problem.times, theta, nuisance
+    """Model predictions (F, C, n) and result codes (F,) at `theta` (k,), `nuisance` (F, q).
+
+    Codes are 0 where the run reached the last observation time (`successful`, or
+    `max_duration` for a trajectory that had not landed), else the run's code."""
+    return jax.vmap(_predict_one, in_axes=(None, 0, 0, 0, None, 0))(
+        problem, problem.configs, problem.initials, problem.times, theta, nuisance
     )
 
 
 def _predict_jac_all(problem, theta, nuisance):
-    return jax.vmap(_predict_jac_one, in_axes=(None, 0, 0, None, 0))(
-        problem, problem.configs, problem.times, theta, nuisance
+    return jax.vmap(_predict_jac_one, in_axes=(None, 0, 0, 0, None, 0))(
+        problem, problem.configs, problem.initials, problem.times, theta, nuisance
     )
 
 
 @eqx.filter_jit
 def predict_and_jacobian(
-    problem: FitProblem, theta: Float[Array, " k"], nuisance: Float[Array, "F 6"]
+    problem: FitProblem, theta: Float[Array, " k"], nuisance: Float[Array, "F q"]
 ) -> tuple[
-    Float[Array, "F C n"], Float[Array, "F C n k"], Float[Array, "F C n 6"], Int[Array, " F"]
+    Float[Array, "F C n"], Float[Array, "F C n k"], Float[Array, "F C n q"], Int[Array, " F"]
 ]:
     """Predictions, their exact Jacobians (forward mode through the ODE solve) and codes.
 
     The Jacobian is block-sparse: flight f depends on `theta` and on its own
-    `nuisance[f]` only, so each flight takes k + 6 forward-mode tangents.
+    `nuisance[f]` only, so each flight takes k + q forward-mode tangents.
     """
     return _predict_jac_all(problem, theta, nuisance)
 
@@ -208,13 +223,13 @@ def predict_and_jacobian_batch(problem: FitProblem, theta, nuisance):
     """[`predict_and_jacobian`][] vmapped over a leading batch axis (starts or data sets).
 
     `problem` may itself carry a batch axis on `obs`-like arrays only through the
-    caller; here only `theta` (B, k) and `nuisance` (B, F, 6) are batched.
+    caller; here only `theta` (B, k) and `nuisance` (B, F, q) are batched.
     """
     return jax.vmap(_predict_jac_all, in_axes=(None, 0, 0))(problem, theta, nuisance)
 
 
-def stack_configs(configs: Sequence[Configuration]) -> Configuration:
-    """Stack per-flight configurations along a new leading axis (same structure needed)."""
+def stack_configs(configs: Sequence[PyTree]) -> PyTree:
+    """Stack per-flight configurations (or initial states) along a new leading axis."""
     leaves = [
         jax.tree.map(
             lambda x: jnp.asarray(
@@ -233,6 +248,20 @@ def stack_configs(configs: Sequence[Configuration]) -> Configuration:
         ) from None
 
 
+def check_channels(model: AbstractModel, flights) -> None:
+    """`ValueError` unless `model` can be fitted and predicts every observed channel."""
+    check_fittable(model)
+    channels = tuple(model.observable_channels)
+    for f in flights:
+        extra = [c for c in f.values if c not in channels]
+        if extra:
+            raise ValueError(
+                f"Flight {f.name!r} observes {', '.join(map(repr, extra))}, which model "
+                f"{model.name!r} does not predict; its observable channels: "
+                f"{', '.join(channels)}. Fit with the flight's model, or drop the channel."
+            )
+
+
 def build_problem(
     data,
     names: tuple[str, ...],
@@ -244,17 +273,33 @@ def build_problem(
     max_steps: int,
     aoa_limit: float,
 ) -> tuple[FitProblem, list]:
-    """Pad a [`jaxflight.RangeData`][] into a `FitProblem`; also returns the flights' cases."""
+    """Pad a [`jaxflight.RangeData`][] into a `FitProblem`; also returns the flights' cases.
+
+    Raises `ValueError` when the model cannot be fitted or a flight observes a channel
+    the model does not declare (naming the model's channels)."""
+    check_fittable(model)
+    channels = tuple(model.observable_channels)
     sigma = dict(sigma or {})
     for c, s in sigma.items():
-        if c not in CHANNELS:
-            raise ValueError(f"`sigma` names unknown channel {c!r}; known: {', '.join(CHANNELS)}.")
+        if c not in channels:
+            raise ValueError(
+                f"`sigma` names unknown channel {c!r}; known: {', '.join(channels)} (the "
+                f"observable channels of model {model.name!r})."
+            )
         if not (np.isfinite(s) and s > 0):
             raise ValueError(f"`sigma[{c!r}]` must be finite and > 0, got {s!r}.")
     flights = data.flights
     cases = [data.case_of(f) for f in flights]
     nmax = max(f.time.size for f in flights)
-    nf, nc = len(flights), len(CHANNELS)
+    check_channels(model, flights)
+    launch = model.fit_time_origin == "launch"
+    for f in flights:
+        if launch and f.time[0] < 0:
+            raise ValueError(
+                f"Flight {f.name!r}: model {model.name!r} counts observation times from the "
+                f"launch (t = 0); the first time is {f.time[0]!r} s < 0."
+            )
+    nf, nc = len(flights), len(channels)
     times = np.zeros((nf, nmax))
     obs = np.zeros((nf, nc, nmax))
     observed = np.zeros((nf, nc, nmax), bool)
@@ -262,10 +307,10 @@ def build_problem(
     has_sigma = np.zeros((nf, nc, nmax), bool)
     for i, f in enumerate(flights):
         n = f.time.size
-        t = f.time - f.time[0]
+        t = f.time if launch else f.time - f.time[0]
         times[i, :n] = t
         times[i, n:] = t[-1]
-        for j, c in enumerate(CHANNELS):
+        for j, c in enumerate(channels):
             if c not in f.values:
                 continue
             v = f.values[c]
@@ -279,9 +324,17 @@ def build_problem(
                 inv_sigma[i, j, :n] = np.where(ok, 1.0 / sigma[c], 0.0)
                 has_sigma[i, j, :n] = ok
     configs = stack_configs([c.config for c in cases])
+    # Each case's initial state in the model's fit form (one type for all flights).
+    initials = stack_configs(
+        [
+            model.initial_from_nuisance(model.nuisance_from_initial(c.config, c.initial), c.initial)
+            for c in cases
+        ]
+    )
     duration = float(times.max())
     problem = FitProblem(
         configs=configs,
+        initials=initials,
         times=jnp.asarray(times),
         obs=jnp.asarray(obs),
         observed=jnp.asarray(observed),

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from .data import CHANNEL_UNITS, CHANNELS, RangeData
-from .problem import NUISANCE_NAMES
+from .data import ALL_CHANNELS, CHANNEL_UNITS, RangeData
+from .problem import NUISANCE_NAMES, NUISANCE_UNITS
 
 #: |ρ| above which two free coefficients are reported as not separable.
 CORRELATION_LIMIT = 0.95
@@ -35,17 +35,19 @@ class FitResult:
       Standard errors are Cramér–Rao bounds `√diag (JᵀWJ)⁻¹` over all parameters
       (nuisance included), see `sigma_basis`.
     - `covariance`, `correlation`: (k, k) arrays over the coefficients, in `names` order.
-    - `initial_states`: (F, 6) fitted per-flight initial states `(Re ξ₀, Im ξ₀, Re ξ̇₀,
-      Im ξ̇₀, φ₀, p₀)` (rad, rad/s, at each flight's first station) and
-      `initial_std_errors` (F, 6).
+    - `initial_states`: (F, q) fitted per-flight nuisance initial-state values, named in
+      `initial_state_names` with units `initial_state_units` (the model's
+      `nuisance_parameters`; yaw–roll: `(Re ξ₀, Im ξ₀, Re ξ̇₀, Im ξ̇₀, φ₀, p₀)`, rad,
+      rad/s, at each flight's first station; point mass: muzzle velocity, m/s, and
+      elevation, rad) and `initial_std_errors` (F, q).
     - `converged`: the best start met the convergence test in its final stage.
     - `iterations`: LM steps of the best start over all stages. `cost`: final weighted
       sum of squares; `dof`: observations − parameters; `chi2_reduced`: `cost/dof`
       (≈ 1 when the model and the sigmas are right).
-    - `sigma`: channel → the σ used (rad, rad/s): given, or estimated from the residuals;
+    - `sigma`: channel → the σ used (the channel's unit): given, or estimated from the residuals;
       `sigma_basis`: which (`"given"`, `"estimated"` or `"mixed"`), and so whether the
       standard errors rest on the stated noise or on the residual variance.
-    - `rms`: flight → channel → residual RMS (rad, rad/s); `rms_channel`: channel → RMS
+    - `rms`: flight → channel → residual RMS (the channel's unit); `rms_channel`: channel → RMS
       over all flights. `theil`, `theil_channel`: Theil's inequality coefficient
       `√mean(r²) / (√mean(y²) + √mean(ŷ²))` (0 perfect, < 0.3 acceptable by convention).
     - `condition_number`: of the weighted Jacobian with unit-norm columns (all
@@ -55,8 +57,8 @@ class FitResult:
       coefficient flagged.
     - `loss`: `"l2"`, `"huber"` or `"cauchy"`; `starts`: final cost and estimates of
       every start; `wall_time`: s, including compilation.
-    - `times`, `observed`, `predicted`: per flight, the times (s, relative to the first
-      station), the observations and the fitted model histories (channel → array), for
+    - `times`, `observed`, `predicted`: per flight, the times (s, from the model's
+      `fit_time_origin`: the first station, or the launch), the observations and the fitted model histories (channel → array), for
       plots.
     """
 
@@ -90,6 +92,8 @@ class FitResult:
     times: list
     observed: list
     predicted: list
+    initial_state_names: tuple[str, ...] = NUISANCE_NAMES
+    initial_state_units: tuple[str, ...] = NUISANCE_UNITS
 
     def to_dict(self) -> dict:
         """JSON-serialisable summary (what `jaxflight fit --json` prints)."""
@@ -120,7 +124,7 @@ class FitResult:
             "loss": self.loss,
             "wall_time_s": num(self.wall_time),
             "initial_states": {
-                f: dict(zip(NUISANCE_NAMES, map(num, self.initial_states[i])))
+                f: dict(zip(self.initial_state_names, map(num, self.initial_states[i])))
                 for i, f in enumerate(self.flight_names)
             },
             # Units of the values above: rms/sigma per channel, estimates per coefficient.
@@ -219,10 +223,10 @@ def _theil(r, y, yhat):
 def fit_quality(data: RangeData, times, observed, predicted):
     """Residual RMS and Theil inequality coefficients per flight/channel and pooled."""
     rms, theil = {}, {}
-    pooled = {c: ([], [], []) for c in CHANNELS}
+    pooled = {c: ([], [], []) for c in ALL_CHANNELS}
     for f, obs, pred in zip(data.flights, observed, predicted):
         rms[f.name], theil[f.name] = {}, {}
-        for c in CHANNELS:
+        for c in ALL_CHANNELS:
             if c not in obs:
                 continue
             ok = np.isfinite(obs[c])

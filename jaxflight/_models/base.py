@@ -8,7 +8,8 @@ methods declared here; `docs/models.md` ("Adding a model") walks through an exam
 """
 
 import abc
-from typing import Any, ClassVar
+import dataclasses
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -62,6 +63,13 @@ class RawSolution(eqx.Module):
     interpolation: Any = None
 
 
+class Quantity(NamedTuple):
+    """A named quantity a model declares for fitting: its SI unit and a description."""
+
+    unit: str
+    doc: str
+
+
 class AbstractModel(eqx.Module):
     """The model contract (abstract; concrete models are final).
 
@@ -105,6 +113,26 @@ class AbstractModel(eqx.Module):
     `stop_events`. `engine_form(params)`: the model's phasor form for the fixed-step
     yaw–roll engine ([`jaxflight.run_chunk`][]); by default `None` (the model runs on
     the contract engine).
+
+    **Fitting** ([`jaxflight.fit`][] calls only these; a model that declares no
+    `observable_channels` cannot be fitted, and `fit` says so naming the model):
+
+    - `observable_channels`: channel name → `Quantity` (unit, description), in the order
+      the fitter stacks them; they are the observation files' columns
+      (`docs/identification.md`). `channel_values(solution)`: their values at the save
+      times, shape (channels, n), traceable.
+    - `nuisance_parameters`: name → `Quantity` of each flight's fitted initial-state
+      values; `initial_from_nuisance(values, initial)` builds the model's initial state
+      from them (other fields from the case's `initial`; traceable);
+      `guess_nuisance(config, initial, time, values)` gives their starting values from
+      the observations (default: the case's initial state, `nuisance_from_initial`).
+    - `fit_time_origin`: `"first_observation"` (the nuisance state refers to each
+      flight's first station; times count from it) or `"launch"` (observation times
+      count from the launch, t = 0, where the initial state applies).
+    - `fit_coefficient(config, name)`, `with_fit_coefficients(config, changes)`: read
+      and replace case-key coefficients of the configuration (default: its `aero`).
+    - `fit_time_scale(config, nuisance)`: the shortest period of the motion, s, that
+      sizes the fitter's growing data windows (default `None`: all the data at once).
     """
 
     name: ClassVar[str]
@@ -114,6 +142,9 @@ class AbstractModel(eqx.Module):
     initial_state_type: ClassVar[type]
     summary_units: ClassVar[dict[str, str]]
     dense_output: ClassVar[bool] = False
+    observable_channels: ClassVar[dict[str, Quantity]] = {}
+    nuisance_parameters: ClassVar[dict[str, Quantity]] = {}
+    fit_time_origin: ClassVar[str] = "first_observation"
 
     @abc.abstractmethod
     def parameters(self, config: Any) -> PyTree:
@@ -204,4 +235,59 @@ class AbstractModel(eqx.Module):
         no phasor form and ensembles run it on the contract engine
         ([`jaxflight.run_model_chunk`][]), which integrates `vector_field` itself.
         """
+        return None
+
+    # --- fitting -----------------------------------------------------------------------
+    def channel_values(self, solution: eqx.Module) -> Float[Array, "channels n"]:
+        """The observable channels at the save times, stacked in declaration order."""
+        raise NotImplementedError(
+            f"Model {self.name!r} declares no observable channels (`observable_channels`)."
+        )
+
+    def initial_from_nuisance(self, nuisance: Float[Array, " q"], initial: Any) -> Any:
+        """The initial state from the nuisance values (other fields from `initial`)."""
+        if self.nuisance_parameters:
+            raise NotImplementedError(
+                f"{type(self).__name__} declares nuisance parameters but cannot build its "
+                "initial state from them."
+            )
+        return initial
+
+    def nuisance_from_initial(self, config: Any, initial: Any) -> Float[Array, " q"]:
+        """The nuisance values of an initial state (plain numbers)."""
+        if self.nuisance_parameters:
+            raise NotImplementedError(
+                f"{type(self).__name__} declares nuisance parameters but cannot read them "
+                "from an initial state."
+            )
+        return jnp.zeros(0)
+
+    def guess_nuisance(
+        self,
+        config: Any,
+        initial: Any,
+        time: Float[Array, " n"],
+        values: dict[str, Float[Array, " n"]],
+    ) -> Float[Array, " q"]:
+        """Starting nuisance values from the observations (`time` from the fit's time
+        origin, s; `values`: channel → observed values, NaN unobserved). Default: those
+        of the case's initial state."""
+        return jnp.asarray(self.nuisance_from_initial(config, initial), dtype=float)
+
+    def fit_coefficient(self, config: Any, name: str) -> Any:
+        """The case-key coefficient `name` of the configuration (default `config.aero`)."""
+        aero = getattr(config, "aero", None)
+        if aero is None or not hasattr(aero, name):
+            raise ValueError(
+                f"Model {self.name!r} has no coefficient {name!r} to fit in its configuration "
+                f"({type(config).__name__})."
+            )
+        return getattr(aero, name)
+
+    def with_fit_coefficients(self, config: Any, changes: dict[str, Any]) -> Any:
+        """The configuration with the named coefficients replaced (traceable)."""
+        return dataclasses.replace(config, aero=config.aero.replace(**changes))
+
+    def fit_time_scale(self, config: Any, nuisance: Any) -> float | None:
+        """Shortest period of the motion, s, or `None` (no staged data windows)."""
         return None

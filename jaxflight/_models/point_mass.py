@@ -35,7 +35,7 @@ from ._trajectory_env import (
     impact,
     summary_dict,
 )
-from .base import AbstractModel, RawSolution
+from .base import AbstractModel, Quantity, RawSolution
 
 _apex = apex_height
 
@@ -215,6 +215,18 @@ class PointMass(AbstractModel):
         "impact_speed": "m/s",
         "impact_angle": "rad",
     }
+    #: What a tracking radar measures: the position in the trajectory frame and the speed.
+    observable_channels: ClassVar[dict[str, Quantity]] = {
+        "x": Quantity("m", "downrange position x (trajectory frame, origin at the muzzle)"),
+        "y": Quantity("m", "height y above the muzzle"),
+        "z": Quantity("m", "cross-range position z (to the right)"),
+        "speed": Quantity("m/s", "ground-relative speed |v|"),
+    }
+    nuisance_parameters: ClassVar[dict[str, Quantity]] = {
+        "muzzle_velocity": Quantity("m/s", "muzzle velocity V₀"),
+        "elevation": Quantity("rad", "quadrant elevation θ₀"),
+    }
+    fit_time_origin: ClassVar[str] = "launch"
 
     def parameters(self, config: PointMassConfiguration) -> PointMassParameters:
         if not isinstance(config, PointMassConfiguration):
@@ -280,3 +292,30 @@ class PointMass(AbstractModel):
 
     def summaries(self, solution: TrajectorySolution) -> dict[str, Array]:
         return {k: getattr(solution, k) for k in self.summary_units}
+
+    # --- fitting: radar tracks ----------------------------------------------------------
+    def channel_values(self, solution: TrajectorySolution) -> Float[Array, "4 n"]:
+        """`(x, y, z, |v|)` (m, m, m, m/s) at the save times."""
+        speed = jnp.sqrt(jnp.sum(solution.velocity**2, axis=-1))
+        return jnp.concatenate([solution.position.T, speed[None]])
+
+    def initial_from_nuisance(self, nuisance, initial: LaunchState) -> LaunchState:
+        """The launch state with `(V₀, θ₀)` from `nuisance`, the azimuth from `initial`."""
+        return LaunchState(
+            muzzle_velocity=nuisance[0], elevation=nuisance[1], azimuth=initial.azimuth
+        )
+
+    def nuisance_from_initial(self, config, initial: LaunchState):
+        return jnp.stack([_float(initial.muzzle_velocity), _float(initial.elevation)])
+
+    def fit_coefficient(self, config: PointMassConfiguration, name: str):
+        if name != "CD":
+            raise ValueError(
+                f"Model 'point_mass' has no coefficient {name!r}: its only coefficient is the "
+                "drag coefficient `CD` (fit `CD` as a number, or `CD_factor` to scale a table)."
+            )
+        return config.drag
+
+    def with_fit_coefficients(self, config: PointMassConfiguration, changes):
+        # `tree_at`, not a re-construction: the checks of `__init__` need concrete values.
+        return eqx.tree_at(lambda c: c.drag, config, changes["CD"])

@@ -15,11 +15,33 @@ import numpy as np
 from jaxtyping import Array, Complex, Float
 
 from .._checks import check_finite, is_concrete
-from .._initial import AbstractInitialState
+from .._initial import AbstractInitialState, DirectInitialState
 from .._parameters import Configuration, NondimensionalParameters
 from .._results import RESULTS
 from .._solution import FlightSolution
-from .base import AbstractModel, RawSolution
+from .base import AbstractModel, Quantity, RawSolution
+
+#: Stations spanned by the roll fit of the starting-value guess, s.
+_ROLL_WINDOW_S = 0.5
+#: Fewest stations of a local polynomial fit of the starting-value guess.
+_MIN_POINTS = 5
+
+
+def _window(t, length, minimum=_MIN_POINTS):
+    n = int(np.searchsorted(t, t[0] + length, side="right"))
+    return max(min(minimum, t.size), n)
+
+
+def _polyfit_at_zero(t, y, n, degree):
+    ok = np.isfinite(y[:n])
+    tt, yy = t[:n][ok], y[:n][ok]
+    if tt.size == 0:
+        return None
+    degree = min(degree, tt.size - 1)
+    if degree < 0:
+        return None
+    c = np.polynomial.polynomial.polyfit(tt, yy, degree)
+    return c[0], (c[1] if degree >= 1 else 0.0)
 
 
 class AbstractYawRollModel(AbstractModel):
@@ -46,6 +68,25 @@ class AbstractYawRollModel(AbstractModel):
         "final_total_aoa": "rad",
         "final_roll_rate": "rad/s",
         "stop_time": "s",
+    }
+    observable_channels: ClassVar[dict[str, Quantity]] = {
+        "alpha": Quantity("rad", "angle of attack alpha = Im(xi), non-rolling frame"),
+        "beta": Quantity("rad", "angle of sideslip beta = Re(xi), non-rolling frame"),
+        "roll_angle": Quantity("rad", "roll angle phi (unwrapped)"),
+        "roll_rate": Quantity("rad/s", "roll rate p"),
+    }
+    # Direct rather than modal initial states: the modal phases are undefined at zero
+    # amplitude and the modal frequencies depend on C_mα, which would couple the nuisance
+    # values to the coefficients being fitted; ξ₀, ξ̇₀, φ₀, p₀ are what the first stations
+    # measure, so the local fit of the early motion gives them directly and the Jacobian
+    # columns stay well scaled.
+    nuisance_parameters: ClassVar[dict[str, Quantity]] = {
+        "xi_re": Quantity("rad", "Re ξ₀ = β at the first station"),
+        "xi_im": Quantity("rad", "Im ξ₀ = α at the first station"),
+        "xi_rate_re": Quantity("rad/s", "Re dξ/dt at the first station"),
+        "xi_rate_im": Quantity("rad/s", "Im dξ/dt at the first station"),
+        "roll_angle": Quantity("rad", "roll angle φ₀ at the first station"),
+        "roll_rate": Quantity("rad/s", "roll rate p₀ at the first station"),
     }
 
     @abc.abstractmethod
@@ -163,3 +204,73 @@ class AbstractYawRollModel(AbstractModel):
             "final_roll_rate": solution.stop_roll_rate,
             "stop_time": solution.stop_time,
         }
+
+    # --- fitting -----------------------------------------------------------------------
+    def channel_values(self, solution: FlightSolution) -> Float[Array, "4 n"]:
+        """`(α, β, φ, p)` (rad, rad, rad, rad/s) at the save times."""
+        return jnp.stack([solution.alpha, solution.beta, solution.roll_angle, solution.roll_rate])
+
+    def initial_from_nuisance(self, nuisance, initial=None) -> DirectInitialState:
+        """[`jaxflight.DirectInitialState`][] from `(Re ξ₀, Im ξ₀, Re ξ̇₀, Im ξ̇₀, φ₀, p₀)`."""
+        return DirectInitialState(
+            xi=nuisance[0] + 1j * nuisance[1],
+            xi_rate=nuisance[2] + 1j * nuisance[3],
+            roll_angle=nuisance[4],
+            roll_rate=nuisance[5],
+        )
+
+    def nuisance_from_initial(self, config, initial: AbstractInitialState):
+        params = self.parameters(config)
+        xi, dxi, phi, pbar = initial.resolve(params)
+        rate = dxi * params.speed / params.diameter
+        p = pbar * params.speed / params.diameter
+        return jnp.stack([jnp.real(xi), jnp.imag(xi), jnp.real(rate), jnp.imag(rate), phi, p])
+
+    def guess_nuisance(self, config, initial, time, values) -> np.ndarray:
+        """`(Re ξ₀, Im ξ₀, Re ξ̇₀, Im ξ̇₀, φ₀, p₀)` (rad, rad/s) at the first station.
+
+        As in range data reduction, the first stations fix the launch state: a local
+        polynomial fit of the early motion gives ξ₀, ξ̇₀ (a cubic over a fifth of the
+        fastest epicyclic period at the starting coefficients `config`) and φ₀, p₀ (a
+        quadratic in time over the first half second, or a line through the first roll
+        rates when those are observed). Unobserved channels keep the case's `initial`
+        roll state (and zero yaw).
+        """
+        t = np.asarray(time, dtype=float)
+        v = values
+        phi0 = float(np.asarray(initial.roll_angle))
+        p0 = float(np.asarray(initial.roll_rate))
+        n_roll = _window(t, _ROLL_WINDOW_S)
+        if "roll_angle" in v:
+            fit = _polyfit_at_zero(t, v["roll_angle"], n_roll, 2)
+            if fit is not None:
+                phi0, p0 = fit
+        if "roll_rate" in v:
+            fit = _polyfit_at_zero(t, v["roll_rate"], n_roll, 1)
+            if fit is not None:
+                p0 = fit[0]
+        params = config.nondimensional()
+        pbar = float(p0) * float(params.diameter) / float(params.speed)
+        w1, w2 = (float(w) for w in params.epicyclic_rates(pbar))
+        omega = max(abs(w1), abs(w2), 1e-12) * float(params.speed) / float(params.diameter)
+        n_yaw = _window(t, 0.2 * 2 * np.pi / omega)
+        xi, dxi = [0.0, 0.0], [0.0, 0.0]
+        for j, c in enumerate(("beta", "alpha")):
+            if c in v:
+                fit = _polyfit_at_zero(t, v[c], n_yaw, 3)
+                if fit is not None:
+                    xi[j], dxi[j] = fit
+        return np.array([xi[0], xi[1], dxi[0], dxi[1], phi0, p0], dtype=float)
+
+    def fit_time_scale(self, config: Configuration, nuisance) -> float:
+        """Fastest epicyclic period, s, at the coefficients of `config` and spin `nuisance[5]`."""
+        params = config.nondimensional()
+        pbar = nuisance[5] * float(params.diameter) / float(params.speed)
+        w = max(abs(float(x)) for x in params.epicyclic_rates(pbar))
+        omega = max(w, 1e-12) * float(params.speed) / float(params.diameter)
+        return 2 * np.pi / omega
+
+    def with_fit_coefficients(self, config: Configuration, changes) -> Configuration:
+        return Configuration(
+            vehicle=config.vehicle, flight=config.flight, aero=config.aero.replace(**changes)
+        )
