@@ -6,6 +6,7 @@ vehicle, ISA 1976 written out in `tests/helpers.py`), with the drag table scaled
 known factor and a launch state that differs from the case's.
 """
 
+import json
 import tomllib
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import jaxflight as jf
+from jaxflight._cli import main
 from jaxflight._fit import data as fd
 from jaxflight._fit.fitter import fit
 
@@ -65,9 +67,10 @@ def radar(case):
 
 
 @pytest.mark.slow
-def test_point_mass_drag_scale_from_radar_track(radar):
+def test_point_mass_drag_scale_from_radar_track(radar, tmp_path, capsys):
     """The drag-table scale and the launch state come back within 3 reported σ, and the
-    σ are small enough that a 1 % wrong drag would be caught."""
+    σ are small enough that a 1 % wrong drag would be caught; `jaxflight fit` on the
+    track written as CSV gives the same estimates."""
     res = fit(radar, free=("CD_factor",), sigma=SIGMA)
     print(res.summary())
     assert res.converged and res.sigma_basis == "given"
@@ -82,6 +85,17 @@ def test_point_mass_drag_scale_from_radar_track(radar):
     assert set(res.rms_channel) == {"x", "y", "z", "speed"}
     d = res.to_dict()
     assert set(d["initial_states"]["radar"]) == {"muzzle_velocity", "elevation"}
+
+    path = tmp_path / "radar.csv"
+    fd.write_csv(radar, path)
+    assert path.read_text().splitlines()[0] == "flight,time[s],x[m],y[m],z[m],speed[m/s]"
+    sig = ",".join(f"{c}={v}" for c, v in SIGMA.items())
+    argv = ["fit", str(path), "--case", str(CASE_PATH), "--free", "CD_factor", "--sigma", sig]
+    capsys.readouterr()
+    assert main([*argv, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(got["estimates"]["CD_factor"], res.estimates["CD_factor"], rtol=1e-9)
+    assert got["units"]["rms"] == {"x": "m", "y": "m", "z": "m", "speed": "m/s"}
 
 
 def test_wrong_model_or_channel_is_refused(tmp_path, case, radar, table1_case):
