@@ -124,6 +124,8 @@ def test_wrong_model_or_channel_is_refused(tmp_path, case, radar, table1_case):
     # A model that declares no channels cannot be fitted, and says which can.
     with pytest.raises(ValueError, match=r"'six_dof' cannot be fitted.*point_mass"):
         fit(radar, free=("CD_factor",), model="six_dof")
+    with pytest.raises(ValueError, match=r"`synthesize` makes yaw–roll range data"):
+        jf.synthesize(case, flights=1, duration=1.0, stations=5)
     yaw = fd.from_arrays([TIMES], [{"alpha": TIMES * 0}], case=table1_case)
     with pytest.raises(ValueError, match=r"observes 'alpha'.*'point_mass'.*x, y, z, speed"):
         fit(yaw, free=("CD",), model="point_mass")

@@ -127,6 +127,13 @@ def synthesize(
     **Returns:** [`jaxflight.RangeData`][] whose flights carry `truth` (coefficients, initial state
     in direct form at t = 0, outlier rows).
     """
+    model = CoupledYawRoll() if model is None else model
+    if tuple(model.observable_channels) != CHANNELS or not hasattr(case.config, "nondimensional"):
+        raise ValueError(
+            f"`synthesize` makes yaw–roll range data (channels {', '.join(CHANNELS)}); model "
+            f"{model.name!r} with a case of model {case.run.model!r} is not one. For a "
+            "trajectory, simulate it and build the data with `from_arrays`."
+        )
     for c in channels:
         if c not in CHANNELS:
             raise ValueError(f"Unknown channel {c!r}; known: {', '.join(CHANNELS)}.")
@@ -146,7 +153,6 @@ def synthesize(
             raise ValueError(f"`flights` must be a positive integer, got {flights!r}.")
         initial = random_initial_states(flights, seed=seed, k1=k1, k2=k2, roll_rate=roll_rate)
     initial = list(initial)
-    model = CoupledYawRoll() if model is None else model
     types = {type(s) for s in initial}
     if len(types) != 1:
         raise ValueError("All `initial` states must be of one type (all modal or all direct).")
