@@ -148,3 +148,17 @@ def test_every_fittable_model_declares_consistent_channels(case, table1_case):
         initial = model.initial_from_nuisance(values, fit_case.initial)
         back = model.nuisance_from_initial(fit_case.config, initial)
         np.testing.assert_allclose(np.asarray(back), values, rtol=1e-12, atol=1e-15)
+
+
+def test_point_mass_guesses_the_launch_from_the_early_track(case):
+    """A vacuum track (x, y exactly quadratic in t) gives V₀ and θ₀ exactly; speed alone
+    gives V₀ and keeps the case's elevation; no track keeps the case's launch."""
+    model, t = jf.PointMass(), TIMES
+    x, y = V0 * np.cos(ELEVATION) * t, V0 * np.sin(ELEVATION) * t - G0 * t**2 / 2
+    got = model.guess_nuisance(case.config, case.initial, t, {"x": x, "y": y})
+    np.testing.assert_allclose(got, [V0, ELEVATION], rtol=1e-9)
+    speed = V0 - 3.0 * t + 0.1 * t**2
+    got = model.guess_nuisance(case.config, case.initial, t, {"speed": speed})
+    np.testing.assert_allclose(got, [V0, np.pi / 4], rtol=1e-9)
+    got = model.guess_nuisance(case.config, case.initial, t, {"z": 0 * t})
+    np.testing.assert_allclose(got, [493.0, np.pi / 4], rtol=1e-12)

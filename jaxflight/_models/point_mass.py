@@ -222,6 +222,7 @@ class PointMass(AbstractModel):
         "z": Quantity("m", "cross-range position z (to the right)"),
         "speed": Quantity("m/s", "ground-relative speed |v|"),
     }
+    #: The launch state; `guess_nuisance` starts it from the early track.
     nuisance_parameters: ClassVar[dict[str, Quantity]] = {
         "muzzle_velocity": Quantity("m/s", "muzzle velocity V₀"),
         "elevation": Quantity("rad", "quadrant elevation θ₀"),
@@ -307,6 +308,31 @@ class PointMass(AbstractModel):
 
     def nuisance_from_initial(self, config, initial: LaunchState):
         return jnp.stack([_float(initial.muzzle_velocity), _float(initial.elevation)])
+
+    def guess_nuisance(self, config, initial: LaunchState, time, values):
+        """`(V₀, θ₀)` from the early radar track: the velocity at t = 0 of quadratic fits
+        of x, y (and z) over the first 2 s (at least 3 stations), or V₀ from the observed
+        speed; the case's launch state for what the data do not give."""
+        guess = np.array(self.nuisance_from_initial(config, initial), dtype=float)
+        t = np.asarray(time, dtype=float)
+        n = max(3, int(np.searchsorted(t, t[0] + 2.0, side="right")))
+
+        def rate_at_zero(y):
+            ok = np.isfinite(y[:n])
+            if np.sum(ok) < 3:
+                return None
+            return np.polynomial.polynomial.polyfit(t[:n][ok], y[:n][ok], 2)[1]
+
+        vel = [rate_at_zero(values[c]) if c in values else None for c in ("x", "y", "z")]
+        if vel[0] is not None and vel[1] is not None:
+            horizontal = np.hypot(vel[0], 0.0 if vel[2] is None else vel[2])
+            guess = np.array([np.hypot(horizontal, vel[1]), np.arctan2(vel[1], horizontal)])
+        elif "speed" in values:
+            ok = np.isfinite(values["speed"][:n])
+            if np.sum(ok) >= 3:
+                c = np.polynomial.polynomial.polyfit(t[:n][ok], values["speed"][:n][ok], 2)
+                guess[0] = c[0]
+        return guess
 
     def fit_coefficient(self, config: PointMassConfiguration, name: str):
         if name != "CD":
