@@ -98,3 +98,49 @@ def test_engine_modules_do_not_switch_on_model_classes():
         assert not named & models, (name, named & models)
         text = (PACKAGE / "_ensemble" / name).read_text()
         assert "__name__ ==" not in text.replace('if __name__ == "__main__":', "")
+
+
+@pytest.mark.parametrize(
+    "model, frozen",
+    [
+        (jf.CoupledYawRoll(), ()),
+        (jf.PrescribedRoll(), (4,)),
+        (jf.PrescribedRoll(spin=_spin), ()),
+        (jf.LinearTricyclic(), (2, 4)),
+        (jf.InducedRoll(), ()),
+    ],
+)
+def test_frozen_leaves_are_those_with_zero_derivative(model, frozen, params):
+    # The Table 1 missile without trim: the linear model drops the phasor (z held at 1),
+    # a constant imposed spin holds p̄. Checked against the form's own right-hand side at a
+    # generic state: the frozen leaves' derivatives are exactly zero, no other leaf's is.
+    p = eqx.tree_at(lambda q: (q.trim_re, q.trim_im), params, (jnp.asarray(0.0),) * 2)
+    form = model.engine_form(p)
+    assert form.frozen_leaves() == frozen
+    n = 4
+    xi0 = jnp.linspace(0.02, 0.2, n) * (1 + 0.3j)
+    y, const = form.init(p, xi0, 0.01j * xi0, jnp.linspace(0.1, 2.0, n), jnp.full(n, 0.02))
+    k = form.rhs(jnp.full(n, 3.0), y, (p, const))
+    for i, leaf in enumerate(k):
+        assert bool(jnp.all(leaf == 0)) is (i in frozen), (i, leaf)
+
+
+@pytest.mark.slow
+def test_held_leaves_give_the_integrated_results(params, monkeypatch):
+    """Holding the frozen leaves (`HeldForm`) instead of integrating them changes no
+    output bit: linear model (phasor and p̄ held), per-sample C*_mα, error ratios and
+    the stop/diverged classification included."""
+    p = eqx.tree_at(lambda q: (q.trim_re, q.trim_im), params, (jnp.asarray(0.0),) * 2)
+    n = 32
+    p = eqx.tree_at(lambda q: q.Cma, p, p.Cma * jnp.linspace(0.8, 1.2, n))
+    xi0 = jnp.linspace(0.02, 0.6, n) * (1 + 0.5j)
+    init = (xi0, 0.002j * xi0, jnp.linspace(0.0, 3.0, n), jnp.full(n, 0.05))
+    settings = engine.EnsembleSettings(duration=2.0, aoa_limit=0.5, tile=16)
+    model = jf.LinearTricyclic()
+    held = engine.run_chunk(model, p, *init, settings, threads=1)
+    assert model.engine_form(p).frozen_leaves() == (2, 4)
+    monkeypatch.setattr(YawRollForm, "frozen_leaves", lambda self: ())
+    integrated = engine.run_chunk(model, p, *init, settings, threads=1)
+    for name in ("max_total_aoa", "final_state", "result", "error_ratio", "stop_time"):
+        a, b = (jnp.asarray(getattr(o, name)) for o in (held, integrated))
+        assert bool(jnp.all((a == b) | (jnp.isnan(a) & jnp.isnan(b)))), name

@@ -59,7 +59,7 @@ from .._parameters import NondimensionalParameters
 from .._results import RESULTS
 from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
-from .engine_forms import form_of
+from .engine_forms import HeldForm, form_of
 
 #: Default fixed step (s of flight) per method: the largest step meeting the accuracy target
 #: of the resonance-mc benchmark (median error ≤ 1e-6 rad in ξ and ≤ 1e-6 relative in roll rate
@@ -383,14 +383,16 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     n_seg, seg = settings.num_segments, settings.segment_length * 2**level
     n_steps = n_seg * seg
     rtol, atol = settings.tolerances
-    measured = form.error_leaves()
-    n_components = 0  # real components in the error norm
     zeros = jnp.zeros(n_samples, real)
 
     y, const = form.init(params, xi0, dxi0, phi0, pbar0)
     y = jax.tree.map(lambda a: a + jnp.zeros(n_samples, a.dtype), y)
-    for i in measured:
-        n_components += 2 if jnp.iscomplexobj(y[i]) else 1
+    # Leaves with zero derivative are held, not integrated (`HeldForm`); the RMS norm
+    # still counts their (exactly zero) error components.
+    form = HeldForm(form, y)
+    y = form.reduce(y)
+    measured = form.error_leaves()
+    n_components = sum(2 if jnp.iscomplexobj(y[i]) else 1 for i in measured) + form.error_zeros
     s1 = params.arclength_of(settings.duration) + zeros
     h = s1 / n_steps
     lim2 = settings.aoa_limit**2
@@ -401,9 +403,9 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
         w1 = params.epicyclic_rates(pbar)[0]
         return jnp.abs(pbar - w1) >= tol * jnp.abs(w1)
 
-    xi, pbar = form.observe(y, const)
+    xi, pbar = form.observe(y, const, raw=True)
     a2 = jnp.real(xi) ** 2 + jnp.imag(xi) ** 2
-    finite = _all_finite(y)
+    finite = _all_finite(form.join(y, raw=True))
     diverged = finite & (a2 > lim2)
     unstable = finite & ~diverged & _step_unstable(tableau, form.linear_modes(params, pbar), h)
     result = jnp.select(
@@ -518,7 +520,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
                 )
                 for pa, pb, pe in parts:
                     comps.append(pe / (atol + rtol * jnp.maximum(jnp.abs(pa), jnp.abs(pb))))
-            rows.append(comps)
+            rows.append(comps + [0.0] * form.error_zeros)
         r = error_ratio(tableau, rows)
         return jnp.where(jnp.isfinite(r), r, jnp.inf)
 
@@ -556,7 +558,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     @jax.checkpoint
     def segment(c, _):
         c, _ = jax.lax.scan(step, c, None, length=seg)
-        xi, pbar = form.observe(c["y"], const)
+        xi, pbar = form.observe(c["y"], const, raw=True)
         s_hist = jnp.where(c["active"], c["n"] * h, jnp.where(c["result"] == 0, s1, c["s_stop"]))
         return c, (s_hist, xi, pbar) if settings.history_every is not None else None
 
@@ -577,7 +579,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
 
     y = c["y"]
     result = c["result"]
-    xi, pbar = form.observe(y, const)
+    xi, pbar = form.observe(y, const, raw=True)
     s_end = jnp.where(result == RESULTS.successful, s1, c["s_stop"])
     s_window = params.arclength_of(max(settings.duration - settings.lock_in_window, 0.0))
     out = dict(
@@ -596,8 +598,9 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     if settings.history_every is not None:
         s_h, xi_h, pbar_h = hist
         s_h = jnp.concatenate([zeros[None], s_h], axis=0)
-        xi_h = jnp.concatenate([form.observe(carry0["y"], const)[0][None], xi_h], axis=0)
-        pbar_h = jnp.concatenate([form.observe(carry0["y"], const)[1][None], pbar_h], axis=0)
+        xi_0, pbar_0 = form.observe(carry0["y"], const, raw=True)
+        xi_h = jnp.concatenate([xi_0[None], xi_h], axis=0)
+        pbar_h = jnp.concatenate([pbar_0[None], pbar_h], axis=0)
         out["history_time"] = params.time_of(s_h).T
         out["history_xi"] = xi_h.T
         out["history_roll_rate"] = params.roll_rate_of(pbar_h, s_h).T

@@ -85,6 +85,11 @@ class AbstractForm(eqx.Module):
     def error_leaves(self) -> tuple[int, ...]:
         """Indices of the engine-state leaves measured by the error norm."""
 
+    def frozen_leaves(self) -> tuple[int, ...]:
+        """Indices of engine-state leaves whose derivative is identically zero (held at
+        their initial values, not integrated: `HeldForm`). Default: none."""
+        return ()
+
     @abc.abstractmethod
     def observe(self, y, const):
         """`(ξ, p̄)`: complex angle of attack (non-rolling frame) and p d/V."""
@@ -156,6 +161,11 @@ class YawRollForm(AbstractForm):
         # ξ, μ, φ, p̄ as `simulate` measures them, and the phasor when it is integrated:
         # its error is the roll-angle error seen by the e^{4iφ} forcing (absolute, rad).
         return (0, 1, 2, 3, 4) if self.phasor else (0, 1, 3, 4)
+
+    def frozen_leaves(self):
+        # z without the phasor (held at 1); p̄ at a constant imposed spin.
+        frozen = () if self.phasor else (2,)
+        return frozen + ((4,) if not self.free_roll and self.spin is None else ())
 
     def observe(self, y, const):
         return y[0], y[4]
@@ -240,6 +250,80 @@ class InducedRollForm(AbstractForm):
             phi,
             jnp.where(active, pbar, jnp.zeros_like(pbar)),
         )
+
+
+class HeldForm:
+    """A form whose frozen leaves (`frozen_leaves`: identically zero derivative) are held
+    out of the step.
+
+    The engine integrates the remaining leaves only: the stage sums `y + h Σ a_ij k_j`,
+    the update, the error estimates and the masking touch no buffer of a leaf that cannot
+    change (a spin-stabilised shell's roll phasor, held at 1, and its constant p̄: 3 of
+    its 8 real state components; measured 1.4× on the .308 shell,
+    `benchmarks/README.md`). Held leaves keep their values at s = 0, non-finite ones
+    replaced by 0 for the step like `safe` does (`raw=True` in `join`, `observe`,
+    `model_state` gives them as they are, for the outputs). The form's own methods see
+    the full state (`join`): the physics is the form's, and the results are bitwise
+    those of integrating the frozen leaves (their RK updates add exact zeros).
+    `error_leaves` indexes the reduced state; `error_zeros` counts the measured real
+    components that are held (their error is exactly 0, and they stay in the RMS norm's
+    count, so the ratio is unchanged).
+    """
+
+    def __init__(self, form: AbstractForm, y0):
+        self.form = form
+        self.frozen = frozen = form.frozen_leaves()
+        self.raw = {i: y0[i] for i in frozen}
+        self.held = {
+            i: jnp.where(jnp.isfinite(a), a, jnp.zeros_like(a)) for i, a in self.raw.items()
+        }
+        kept = [i for i in range(len(y0)) if i not in frozen]
+        self._position = {i: j for j, i in enumerate(kept)}
+        measured = form.error_leaves()
+        self._error_leaves = tuple(self._position[i] for i in measured if i not in frozen)
+        self.error_zeros = sum(
+            (2 if jnp.iscomplexobj(y0[i]) else 1) for i in measured if i in frozen
+        )
+        self.n_leaves = len(y0)
+
+    def reduce(self, y):
+        """The integrated leaves of a full state (or derivative) tuple."""
+        return tuple(a for i, a in enumerate(y) if i not in self.frozen)
+
+    def join(self, v, raw=False, derivative=False):
+        """The full state from the integrated leaves `v` (a derivative: held leaves 0)."""
+        out = []
+        for i in range(self.n_leaves):
+            if i in self.frozen:
+                a = (self.raw if raw else self.held)[i]
+                out.append(jnp.zeros_like(a) if derivative else a)
+            else:
+                out.append(v[self._position[i]])
+        return tuple(out)
+
+    def rhs(self, s, v, args):
+        return self.reduce(self.form.rhs(s, self.join(v), args))
+
+    def renormalise(self, v):
+        return self.reduce(self.form.renormalise(self.join(v)))
+
+    def safe(self, v, active):
+        return self.reduce(self.form.safe(self.join(v), active))
+
+    def error_leaves(self):
+        return self._error_leaves
+
+    def linear_modes(self, params, pbar):
+        return self.form.linear_modes(params, pbar)
+
+    def observe(self, v, const, raw=False):
+        return self.form.observe(self.join(v, raw), const)
+
+    def xi_rate(self, k, const):
+        return self.form.xi_rate(self.join(k, derivative=True), const)
+
+    def model_state(self, v, const):
+        return self.form.model_state(self.join(v, raw=True), const)
 
 
 def _concrete_zero(params, names) -> bool:
