@@ -23,6 +23,10 @@ Design (measurements in `docs/ensemble-engine.md` and `benchmarks/resonance_mc.p
   Where the orientation cannot act (no Maple–Synge terms, no trim: a body of revolution,
   the linear model) `z` is not integrated, so a spinning shell's step follows its yaw
   modes, not its spin.
+- **Held leaves.** Leaves whose derivative is identically zero (that `z`, and p̄ at a
+  constant imposed spin: the form's `frozen_leaves`) are held at their initial values
+  outside the step (`engine_forms.HeldForm`): no stage sums, updates or masking on them,
+  bitwise the same results (1.4× in CPU time on the .308 shell, `benchmarks/engine_ab.py`).
 - **Stages stored once.** Each right-hand-side evaluation is computed behind an
   always-true conditional (`_integrators.materialised`), so XLA-CPU cannot fuse it into,
   and recompute it in, every later stage; compiled with 512-bit vectors where the CPU has
