@@ -128,19 +128,30 @@ def test_frozen_leaves_are_those_with_zero_derivative(model, frozen, params):
 @pytest.mark.slow
 def test_held_leaves_give_the_integrated_results(params, monkeypatch):
     """Holding the frozen leaves (`HeldForm`) instead of integrating them changes no
-    output bit: linear model (phasor and p̄ held), per-sample C*_mα, error ratios and
-    the stop/diverged classification included."""
+    output bit: linear model (phasor and p̄ held), per-sample C*_mα, error ratios, the
+    stop/diverged classification and a non-finite sample included."""
     p = eqx.tree_at(lambda q: (q.trim_re, q.trim_im), params, (jnp.asarray(0.0),) * 2)
     n = 32
     p = eqx.tree_at(lambda q: q.Cma, p, p.Cma * jnp.linspace(0.8, 1.2, n))
     xi0 = jnp.linspace(0.02, 0.6, n) * (1 + 0.5j)
-    init = (xi0, 0.002j * xi0, jnp.linspace(0.0, 3.0, n), jnp.full(n, 0.05))
+    # The last sample's p̄₀ is NaN: held for the step as 0, reported as given.
+    pbar0 = jnp.full(n, 0.05).at[-1].set(jnp.nan)
+    init = (xi0, 0.002j * xi0, jnp.linspace(0.0, 3.0, n), pbar0)
     settings = engine.EnsembleSettings(duration=2.0, aoa_limit=0.5, tile=16)
     model = jf.LinearTricyclic()
     held = engine.run_chunk(model, p, *init, settings, threads=1)
     assert model.engine_form(p).frozen_leaves() == (2, 4)
     monkeypatch.setattr(YawRollForm, "frozen_leaves", lambda self: ())
     integrated = engine.run_chunk(model, p, *init, settings, threads=1)
-    for name in ("max_total_aoa", "final_state", "result", "error_ratio", "stop_time"):
+    assert int(held.result[-1]) == int(jf.RESULTS.nonfinite)
+    assert jnp.isnan(held.final_roll_rate[-1])
+    for name in (
+        "max_total_aoa",
+        "final_state",
+        "final_roll_rate",
+        "result",
+        "error_ratio",
+        "stop_time",
+    ):
         a, b = (jnp.asarray(getattr(o, name)) for o in (held, integrated))
         assert bool(jnp.all((a == b) | (jnp.isnan(a) & jnp.isnan(b)))), name
