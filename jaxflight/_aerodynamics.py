@@ -35,7 +35,7 @@ class MachTable(AbstractCoefficient):
     - `mach`: strictly increasing Mach numbers, shape (n,).
     - `values`: coefficient values at those Mach numbers, shape (n,), differentiable.
 
-    Outside the table the end values are held (`jnp.interp`).
+    Outside the table the end values are held (as `jnp.interp`).
     """
 
     mach: Float[Array, " n"]
@@ -53,7 +53,31 @@ class MachTable(AbstractCoefficient):
             raise ValueError(f"MachTable `mach` must be strictly increasing: {self.mach}.")
 
     def __call__(self, mach, aoa=0.0):
-        return jnp.interp(mach, self.mach, self.values)
+        return interp_held(mach, self.mach, self.values)
+
+
+#: Tables up to this many points are interpolated in the unrolled, search-free form of
+#: `interp_held`; longer ones by `jnp.interp`.
+_UNROLL_POINTS = 32
+
+
+def interp_held(x, grid, values):
+    """Piecewise-linear interpolation of `values` over the strictly increasing `grid` at
+    `x`, the end values held outside (the values of `jnp.interp`).
+
+    For a short table it is evaluated without a search or a gather, as
+    `f = v₀ + Σₖ clip((x − gₖ)/(gₖ₊₁ − gₖ), 0, 1) (vₖ₊₁ − vₖ)` (every term is 1 below x's
+    interval, 0 above it): a fixed chain of elementwise operations that XLA fuses, far
+    cheaper under `vmap` on a CPU than `jnp.interp`'s binary search and gathers. Same values to rounding; differentiable in `x`,
+    `grid` and `values`."""
+    n = grid.shape[-1]
+    if n > _UNROLL_POINTS or n < 2:
+        return jnp.interp(x, grid, values)
+    f = values[..., 0]
+    for k in range(n - 1):
+        w = jnp.clip((x - grid[..., k]) / (grid[..., k + 1] - grid[..., k]), 0.0, 1.0)
+        f = f + w * (values[..., k + 1] - values[..., k])
+    return f
 
 
 def _strictly_increasing(name, axis, x):
@@ -68,7 +92,8 @@ def _strictly_increasing(name, axis, x):
 
 def _bracket(x, grid):
     """Lower index and weight of `x` in `grid`, the weight clipped to [0, 1] (held ends)."""
-    i = jnp.clip(jnp.searchsorted(grid, x, side="right") - 1, 0, grid.shape[0] - 2)
+    i = jnp.searchsorted(grid, x, side="right", method="compare_all")
+    i = jnp.clip(i - 1, 0, grid.shape[0] - 2)
     w = (x - grid[i]) / (grid[i + 1] - grid[i])
     return i, jnp.clip(w, 0.0, 1.0)
 

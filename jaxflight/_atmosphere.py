@@ -39,6 +39,29 @@ def _layer_bases():
 
 
 _T_BASE, _P_BASE = _layer_bases()
+
+
+def _layer_state(big_h, t_base, p_base):
+    """Temperature (K) and pressure (Pa) at geopotential altitude `big_h` (m') in its
+    layer, from the layers' base temperatures and pressures: T = T_b + L (H − H_b) and
+    p = p_b (T_b/T)^{g₀/(R L)} (gradient layer) or p_b exp(−g₀ (H − H_b)/(R T_b))
+    (isothermal), written as one `exp` (a power costs an `exp` and a `log` anyway). The
+    layer is found by comparison with all bases and the constants gathered, which is
+    cheaper under `vmap` than a binary search."""
+    bases = jnp.asarray(_H_BASE[1:-1])
+    idx = jnp.clip(jnp.searchsorted(bases, big_h, side="right", method="compare_all"), 0, 6)
+    hb = jnp.asarray(_H_BASE)[idx]
+    tb = t_base[idx]
+    pb = p_base[idx]
+    lapse = jnp.asarray(_LAPSE)[idx]
+    dh = big_h - hb
+    temp = tb + lapse * dh
+    iso = lapse == 0.0
+    safe_lapse = jnp.where(iso, 1.0, lapse)
+    exponent = jnp.where(iso, -_G0 * dh / (_R * tb), (_G0 / (_R * safe_lapse)) * jnp.log(tb / temp))
+    return temp, pb * jnp.exp(exponent)
+
+
 ISA_MAX_ALTITUDE = _R_EARTH * _H_BASE[-1] / (_R_EARTH - _H_BASE[-1])  # 86 km geometric
 
 
@@ -68,18 +91,7 @@ class ISA1976(AbstractAtmosphere):
     def _state(self, altitude):
         h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
         big_h = _R_EARTH * h / (_R_EARTH + h)
-        idx = jnp.clip(jnp.searchsorted(jnp.asarray(_H_BASE[1:-1]), big_h, side="right"), 0, 6)
-        hb = jnp.asarray(_H_BASE)[idx]
-        tb = jnp.asarray(_T_BASE)[idx]
-        pb = jnp.asarray(_P_BASE)[idx]
-        lapse = jnp.asarray(_LAPSE)[idx]
-        temp = tb + lapse * (big_h - hb)
-        iso = lapse == 0.0
-        safe_lapse = jnp.where(iso, 1.0, lapse)
-        p_grad = pb * (tb / temp) ** (_G0 / (_R * safe_lapse))
-        p_iso = pb * jnp.exp(-_G0 * (big_h - hb) / (_R * tb))
-        pressure = jnp.where(iso, p_iso, p_grad)
-        return temp, pressure
+        return _layer_state(big_h, jnp.asarray(_T_BASE), jnp.asarray(_P_BASE))
 
     def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Kinetic temperature (K) at geometric altitude (m)."""
@@ -188,17 +200,7 @@ class ISA1976Deviations(AbstractAtmosphere):
             else:
                 pbs.append(pbs[-1] * (tb[i] / tb[i + 1]) ** (_G0 / (_R * lapse)))
         pb_all = jnp.stack(pbs)
-        idx = jnp.clip(jnp.searchsorted(jnp.asarray(_H_BASE[1:-1]), big_h, side="right"), 0, 6)
-        hb = jnp.asarray(_H_BASE)[idx]
-        tbi = tb[idx]
-        pb = pb_all[idx]
-        lapse = jnp.asarray(_LAPSE)[idx]
-        temp = tbi + lapse * (big_h - hb)
-        iso = lapse == 0.0
-        safe_lapse = jnp.where(iso, 1.0, lapse)
-        p_grad = pb * (tbi / temp) ** (_G0 / (_R * safe_lapse))
-        p_iso = pb * jnp.exp(-_G0 * (big_h - hb) / (_R * tbi))
-        return temp, jnp.where(iso, p_iso, p_grad)
+        return _layer_state(big_h, tb, pb_all)
 
     def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Kinetic temperature (K) at geometric altitude (m)."""

@@ -62,6 +62,27 @@ def test_mach_table_holds_its_ends_and_is_differentiable():
     np.testing.assert_allclose(np.asarray(g), [0.0, 0.5, 0.5, 0.0], rtol=1e-14)
 
 
+@pytest.mark.parametrize("n", [12, 40])  # the unrolled form and the `jnp.interp` fallback
+def test_mach_table_interpolation_against_numpy(n):
+    # `interp_held` against numpy's np.interp (held ends) inside, outside and on the nodes,
+    # and its derivatives against central differences (x) and the hat weights (values).
+    rng = np.random.default_rng(n)
+    mach = np.cumsum(rng.uniform(0.05, 0.3, n))
+    values = rng.normal(size=n)
+    table = jf.MachTable(mach, values)
+    x = np.concatenate([rng.uniform(mach[0] - 0.5, mach[-1] + 0.5, 300), mach])
+    got = np.asarray(jax.vmap(table)(jnp.asarray(x)))
+    np.testing.assert_allclose(got, np.interp(x, mach, values), rtol=1e-14, atol=1e-14)
+    xi = rng.uniform(mach[0], mach[-1], 20)
+    slope = np.asarray(jax.vmap(jax.grad(lambda m: table(m)))(jnp.asarray(xi)))
+    h = 1e-7
+    fd = (np.interp(xi + h, mach, values) - np.interp(xi - h, mach, values)) / (2 * h)
+    np.testing.assert_allclose(slope, fd, rtol=1e-6, atol=1e-8)
+    dv = np.asarray(jax.grad(lambda v: jf.MachTable(mach, v)(xi[0]))(jnp.asarray(values)))
+    basis = [np.interp(xi[0], mach, e) for e in np.eye(n)]  # hat weights at xi[0]
+    np.testing.assert_allclose(dv, basis, rtol=1e-12, atol=1e-14)
+
+
 def test_bad_tables_are_rejected():
     with pytest.raises(ValueError, match="aoa"):
         jf.MachAoaTable(MACH, [0.0, 0.2, 0.1], VALUES)

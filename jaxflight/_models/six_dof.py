@@ -69,6 +69,7 @@ muzzle altitude (interpolated to y = 0; or at `ground_altitude` below the start,
 an entry launched downwards from altitude) or at `duration`.
 """
 
+import dataclasses
 from typing import ClassVar
 
 import diffrax
@@ -349,9 +350,19 @@ def _cross(a, b):
 
 
 def _total_aoa(sin2):
-    """α_t from sin²α_t, with a finite derivative at zero yaw (where it is held at 0)."""
+    """α_t from sin²α_t, with a finite derivative at zero yaw (where it is held at 0).
+    As `atan2(sin α_t, cos α_t)` (α_t ≤ π/2 here): the same value as `arcsin`, cheaper on
+    a CPU."""
     small = sin2 < 1e-20
-    return jnp.where(small, 0.0, jnp.arcsin(jnp.sqrt(jnp.where(small, 1.0, sin2))))
+    s2 = jnp.where(small, 0.25, sin2)
+    return jnp.where(small, 0.0, jnp.arctan2(jnp.sqrt(s2), jnp.sqrt(jnp.maximum(1.0 - s2, 0.0))))
+
+
+def _depends_on_aoa(aero) -> bool:
+    """Whether any coefficient of `aero` is a table over the angle of attack."""
+    return any(
+        getattr(getattr(aero, f.name), "depends_on_aoa", False) for f in dataclasses.fields(aero)
+    )
 
 
 def _is_zero(c) -> bool:
@@ -445,9 +456,10 @@ def six_dof_rhs(t, y, params: SixDofParameters):
     v_axial = jnp.sum(v * x_hat)
     v_cross_x = _cross(v, x_hat)  # |v × x̂| = V sin α_t
     sin2 = jnp.sum(v_cross_x * v_cross_x) / speed2
-    aoa = _total_aoa(sin2)
-    mach = speed / mach_den
     a = params.aero
+    # α_t enters only through tables over the angle of attack (trace-time test).
+    aoa = _total_aoa(sin2) if _depends_on_aoa(a) else jnp.zeros_like(sin2)
+    mach = speed / mach_den
 
     def c(coefficient):
         return _coef(coefficient, mach, aoa)
