@@ -7,24 +7,37 @@ table) and C_Mα (a factor on the C_Mα0 table), integrated to ground impact.
 
 Rows (one process, one run):
 
-- `jaxflight`: `eqx.filter_jit(eqx.filter_vmap(jf.simulate))` over the shots (the batched
-  ensemble engine does not take 6-DOF cases in this version), Tsit5 with the case's
-  rtol = atol = 1e-8, timed warm (compilation reported separately);
-- `scipy_solve_ivp_loop`: `scipy.integrate.solve_ivp` (DOP853, the same tolerances) in a
+- `jaxflight`: `eqx.filter_jit(eqx.filter_vmap(jf.simulate))` over the shots, the solver
+  and tolerance of `--solver`/`--rtol` (default Dopri8 at rtol = atol = 1e-8; the case's
+  own setting is Tsit5 at 1e-8), timed warm (compilation reported separately);
+- `jaxflight_tsit5` (on `--baseline-shots`, default 64): the same at the case's Tsit5,
+  rtol = atol = 1e-8 (the configuration before the solver choice), for the side-by-side
+  ratio;
+- `numba_soa`: the same method written for speed (`_sixdof_soa.py`): the same equations
+  from the same case values and initial states, the same tableau (diffrax's, as arrays),
+  the same step-size controller (diffrax's PID defaults) and the same ground-impact stop;
+  lane groups of 8 samples side by side, sample loop innermost, fast-math without the
+  finite-math flags, `prange` over 2 threads; its impact points are compared with
+  jaxflight's per sample;
+- `scipy_solve_ivp_loop`: `scipy.integrate.solve_ivp` (DOP853, rtol = atol = 1e-8) in a
   Python loop, right-hand side written here in numpy from the raw case file (McCoy's
   axis-vector equations, ISA 1976 troposphere, bilinear tables), ground event; timed on a
   subset and extrapolated;
-- accuracy of each row's range, drift and time of flight against `solve_ivp` at rtol 1e-11
-  (same numpy right-hand side) on that subset;
-- firing table: 100 elevations (45°–75°) by the vmapped `simulate`, warm.
-
-Not included: a numba structure-of-arrays baseline of the 6-DOF equations.
+- accuracy of each row's range, drift and time of flight against `solve_ivp` at rtol
+  1e-11 (same numpy right-hand side) on that subset, and against jaxflight's own Dopri8
+  at rtol 1e-12 (same equations as the rows; the numpy right-hand side uses the
+  reference ISA constants of `tests/reference_flight.py`, which differ slightly);
+- firing table: `jaxflight.firing_table` of 100 elevations (45°–75°) at the row's solver
+  settings, warm.
 
 Run: `python benchmarks/trajectory_mc.py [--quick]` (quick: 64 shots, 2 reference shots,
 10 firing-table elevations). Writes `benchmarks/results/trajectory_mc_<date>[_quick].{md,json}`.
+The numba kernel takes minutes to compile on a loaded 2-core machine (14 min at load 13);
+it is cached (`benchmarks/__pycache__`).
 """
 
 import argparse
+import dataclasses
 import datetime
 import json
 import math
@@ -38,6 +51,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import diffrax  # noqa: E402
 import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -45,6 +59,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
+sys.path.insert(0, HERE)
 
 import jaxflight as jf  # noqa: E402
 from tests.reference_flight import CASES as CASE_DIR, isa  # noqa: E402
@@ -177,7 +192,10 @@ class RawShell:
 # --------------------------------------------------------------------------------------
 # jaxflight
 # --------------------------------------------------------------------------------------
-def jaxflight_batch(case):
+SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+
+
+def jaxflight_batch(case, solver="dopri8", rtol=1e-8, atol=1e-8, max_steps=8192, group=128):
     model = jf.MODELS["six_dof"]()
     config0, launch0 = case.config, case.initial
     launch0 = eqx.tree_at(lambda la: la.yaw_rate, launch0, (0.0, YAW_RATE))
@@ -201,16 +219,82 @@ def jaxflight_batch(case):
             launch,
             duration=DURATION,
             ts=jnp.array([0.0, DURATION]),
-            rtol=case.run.rtol,
-            atol=case.run.atol,
-            max_steps=case.run.max_steps,
+            solver=SOLVERS[solver](),
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
         )
         return sol.range, sol.drift, sol.time_of_flight, sol.result, sol.stats["num_steps"]
 
-    return eqx.filter_jit(eqx.filter_vmap(one))
+    @eqx.filter_jit
+    def batch(*a):
+        # Groups of `group` shots vmapped one after another: the 6-DOF's dense output keeps
+        # a buffer of `max_steps` steps of solver state per shot (Dopri8: 2 KB a step).
+        n = a[0].shape[0]
+        g = min(group, n)
+        pad = -n % g
+        a = [jnp.concatenate([x, jnp.repeat(x[:1], pad)]).reshape(-1, g) for x in a]
+        out = jax.lax.map(lambda xs: jax.vmap(one)(*xs), tuple(a))
+        return tuple(x.reshape(-1)[:n] for x in out)
+
+    return batch
+
+
+def initial_states(case, s):
+    """jaxflight's initial states `(16, n)` of the draws (the numba row starts from them)."""
+    model = jf.MODELS["six_dof"]()
+    launch0 = eqx.tree_at(lambda la: la.yaw_rate, case.initial, (0.0, YAW_RATE))
+    p = model.parameters(case.config)
+
+    def y0(v0, e):
+        la = eqx.tree_at(lambda la: (la.muzzle_velocity, la.elevation), launch0, (v0, e))
+        return model.init(p, la)
+
+    ys = jax.vmap(y0)(jnp.asarray(s["v0"]), jnp.asarray(s["elevation"]))
+    return np.ascontiguousarray(np.asarray(ys).T)
+
+
+def numba_soa(case, s, solver, rtol, atol, lanes=8):
+    """`run()` of the SoA numba kernel on the draws `s` and its inputs."""
+    import _sixdof_soa as nb
+
+    data = tomllib.loads((CASE_DIR / "m1_105mm.toml").read_text())
+    v = data["vehicle"]
+    n = len(s["v0"])
+    pad = -n % lanes
+    y0 = initial_states(case, s)
+    y0 = np.concatenate([y0, np.repeat(y0[:, :1], pad, axis=1)], axis=1)
+
+    def col(k):
+        return np.ascontiguousarray(np.concatenate([s[k], np.repeat(s[k][:1], pad)]))
+
+    wz, kcd, kcma = col("wind_z"), col("cd_factor"), col("cma_factor")
+    params = np.array([v["diameter"], v["mass"], v["Ix"], v["Iy"], G, 0.0])
+    tables = nb.pack_tables(data["aero"])
+    atm = nb.atmosphere_array()
+    tab = nb.tableau_arrays(SOLVERS[solver]())
+    sin2 = math.sin(1.0) ** 2  # the case's aoa_limit = 1 rad
+
+    def run():
+        out = np.zeros((6, n + pad))
+        nb.kernel(
+            y0, wz, kcd, kcma, params, *tables, atm, *tab, rtol, atol, DURATION, 200_000,
+            sin2, lanes, out,
+        )  # fmt: skip
+        return out[:, :n]
+
+    return run
+
+
+def timed(f, *a):
+    t = time.perf_counter()
+    out = jax.block_until_ready(f(*a))
+    return out, time.perf_counter() - t
 
 
 def main():
+    import numba
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="64 shots, 2 reference shots")
     ap.add_argument("--shots", type=int, default=None, help="jaxflight shots (10,000; quick 64)")
@@ -218,38 +302,48 @@ def main():
     ap.add_argument(
         "--table", type=int, default=None, help="firing-table elevations (100; quick 10)"
     )
+    ap.add_argument("--solver", default="dopri8", choices=sorted(SOLVERS))
+    ap.add_argument("--rtol", type=float, default=1e-8, help="rtol = atol of the rows")
+    ap.add_argument("--baseline-shots", type=int, default=64, help="shots of jaxflight_tsit5")
+    ap.add_argument("--numba-shots", type=int, default=None, help="numba shots (all)")
+    ap.add_argument("--threads", type=int, default=2, help="numba threads")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
     args = ap.parse_args()
     q = args.quick
     n = args.shots or (64 if q else 10_000)
     n_sub = args.subset or (2 if q else 8)
     n_tab = args.table or (10 if q else 100)
+    n_nb = min(args.numba_shots or n, n)
+    n_base = min(args.baseline_shots, n)
+    tol = args.rtol
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     t0 = time.time()
     rec = dict(
         date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
         jax=jax.__version__,
+        numba=numba.__version__,
+        threads=numba.get_num_threads(),
         load_before=open("/proc/loadavg").read().split()[:3],
         quick=q,
         shots=n,
         subset=n_sub,
         elevation_deg=math.degrees(ELEVATION),
+        solver=args.solver,
+        rtol=tol,
     )
     case = jf.load_case("m1_105mm")
     s = draw(n, seed=5)
-    batch = jaxflight_batch(case)
-    args_j = tuple(
-        jnp.asarray(s[k]) for k in ("v0", "elevation", "wind_z", "cd_factor", "cma_factor")
-    )
-    t = time.perf_counter()
-    out = jax.block_until_ready(batch(*args_j))
-    first = time.perf_counter() - t
-    t = time.perf_counter()
-    out = jax.block_until_ready(batch(*args_j))
-    warm = time.perf_counter() - t
+    keys = ("v0", "elevation", "wind_z", "cd_factor", "cma_factor")
+    args_j = tuple(jnp.asarray(s[k]) for k in keys)
+
+    # jaxflight, chosen solver: first call (compile + run), then warm.
+    batch = jaxflight_batch(case, args.solver, tol, tol)
+    _, first = timed(batch, *args_j)
+    out, warm = timed(batch, *args_j)
     rng_, drift, tof, res, steps = (np.asarray(x) for x in out)
     rec["jaxflight"] = dict(
-        method="jit(vmap(simulate)), Tsit5, rtol 1e-8, atol 1e-8",
+        method=f"jit(vmap(simulate)), {args.solver}, rtol {tol:g}, atol {tol:g}",
         first_call_s=first,
         warm_s=warm,
         compile_s=max(first - warm, 0.0),
@@ -261,15 +355,55 @@ def main():
         drift_mean=float(np.mean(drift)),
         drift_std=float(np.std(drift)),
     )
+    # numba SoA: the same method (first call compiles or loads the cache).
+    s_nb = {k: v[:n_nb] for k, v in s.items()}
+    run_nb = numba_soa(case, s_nb, args.solver, tol, tol)
+    t = time.perf_counter()
+    run_nb()
+    nb_first = time.perf_counter() - t
+    t = time.perf_counter()
+    o_nb = run_nb()
+    nb_warm = time.perf_counter() - t
+    rec["numba_soa"] = dict(
+        method=f"SoA lanes of 8, {args.solver} + PID rtol {tol:g}, fastmath, prange "
+        f"{rec['threads']} threads; {n_nb} shots",
+        first_call_s=nb_first,
+        warm_s=nb_warm,
+        shots_per_s=n_nb / nb_warm,
+        mean_steps=float(np.mean(o_nb[3])),
+        failed=int(np.sum(o_nb[5] != 0)),
+        vs_jaxflight_max_abs_range_m=float(np.max(np.abs(o_nb[0] - rng_[:n_nb]))),
+        vs_jaxflight_max_abs_drift_m=float(np.max(np.abs(o_nb[1] - drift[:n_nb]))),
+        vs_jaxflight_max_abs_tof_s=float(np.max(np.abs(o_nb[2] - tof[:n_nb]))),
+        vs_jaxflight_max_abs_steps=int(np.max(np.abs(o_nb[3] - steps[:n_nb]))),
+    )
+    # jaxflight at the case's Tsit5 1e-8 (the configuration before), on a subset.
+    base = jaxflight_batch(case, "tsit5", case.run.rtol, case.run.atol, max_steps=16_384)
+    args_b = tuple(a[:n_base] for a in args_j)
+    _, b_first = timed(base, *args_b)
+    out_b, b_warm = timed(base, *args_b)
+    rec["jaxflight_tsit5"] = dict(
+        method=f"jit(vmap(simulate)), tsit5, rtol {case.run.rtol:g}, atol {case.run.atol:g}; "
+        f"{n_base} shots",
+        compile_s=max(b_first - b_warm, 0.0),
+        warm_s=b_warm,
+        shots_per_s=n_base / b_warm,
+        mean_steps=float(np.mean(np.asarray(out_b[4]))),
+    )
+    # Reference: jaxflight's Dopri8 at rtol 1e-12 on the subset (same equations).
+    ref_j = jaxflight_batch(case, "dopri8", 1e-12, 1e-12, max_steps=65_536, group=8)
+    out_r = [np.asarray(x) for x in ref_j(*(a[:n_sub] for a in args_j))]
+
     raw = RawShell()
     t = time.perf_counter()
-    sc = [raw.shot(s, i, case.run.rtol, case.run.atol) for i in range(n_sub)]
+    sc = [raw.shot(s, i, 1e-8, 1e-8) for i in range(n_sub)]
     dt_sc = (time.perf_counter() - t) / n_sub
     ref = [raw.shot(s, i, 1e-11, 1e-11) for i in range(n_sub)]
+    rows_ref_j = [(out_r[0][i], out_r[1][i], out_r[2][i]) for i in range(n_sub)]
 
-    def acc(rows):
+    def acc(rows, against):
         return {
-            k: float(max(abs(rows[i][j] - ref[i][j]) for i in range(n_sub)))
+            k: float(max(abs(rows[i][j] - against[i][j]) for i in range(n_sub)))
             for j, k in enumerate(
                 ("max_abs_err_range_m", "max_abs_err_drift_m", "max_abs_err_tof_s")
             )
@@ -280,29 +414,40 @@ def main():
         s_per_shot=dt_sc,
         shots_per_s=1 / dt_sc,
         mean_rhs_evaluations=float(np.mean([r[3] for r in sc])),
-        accuracy=acc(sc),
+        accuracy=acc(sc, ref),
     )
-    rec["jaxflight"]["accuracy"] = acc([(rng_[i], drift[i], tof[i]) for i in range(n_sub)])
-    rec["jaxflight_over_scipy"] = (
-        rec["jaxflight"]["shots_per_s"] / rec["scipy_solve_ivp_loop"]["shots_per_s"]
-    )
+    jrows = [(rng_[i], drift[i], tof[i]) for i in range(n_sub)]
+    rec["jaxflight"]["accuracy"] = acc(jrows, ref)
+    rec["jaxflight"]["accuracy_vs_own_reference"] = acc(jrows, rows_ref_j)
+    brows = [tuple(np.asarray(out_b[j])[i] for j in range(3)) for i in range(min(n_sub, n_base))]
+    if len(brows) == n_sub:
+        rec["jaxflight_tsit5"]["accuracy"] = acc(brows, ref)
+        rec["jaxflight_tsit5"]["accuracy_vs_own_reference"] = acc(brows, rows_ref_j)
+    if n_nb >= n_sub:
+        nrows = [tuple(o_nb[j][i] for j in range(3)) for i in range(n_sub)]
+        rec["numba_soa"]["accuracy"] = acc(nrows, ref)
+        rec["numba_soa"]["accuracy_vs_own_reference"] = acc(nrows, rows_ref_j)
+    rec["scipy_solve_ivp_loop"]["accuracy_vs_own_reference"] = acc(sc, rows_ref_j)
+    j = rec["jaxflight"]
+    rec["jaxflight_over_scipy"] = j["shots_per_s"] / rec["scipy_solve_ivp_loop"]["shots_per_s"]
+    rec["jaxflight_over_numba_soa"] = j["shots_per_s"] / rec["numba_soa"]["shots_per_s"]
+    rec["jaxflight_over_jaxflight_tsit5"] = j["shots_per_s"] / rec["jaxflight_tsit5"]["shots_per_s"]
+    rec["jaxflight_10000_shots_estimate_s"] = j["compile_s"] + 10_000 / j["shots_per_s"]
 
-    # Firing table: 100 elevations, nominal shell, warm.
+    # Firing table: `jaxflight.firing_table` of n_tab elevations, nominal shell, warm.
     els = np.radians(np.linspace(45.0, 75.0, n_tab))
-    nom = (
-        jnp.full(n_tab, 493.0),
-        jnp.asarray(els),
-        jnp.zeros(n_tab),
-        jnp.ones(n_tab),
-        jnp.ones(n_tab),
-    )
-    jax.block_until_ready(batch(*nom))
-    t = time.perf_counter()
-    ft = jax.block_until_ready(batch(*nom))
+    launch = eqx.tree_at(lambda la: la.yaw_rate, case.initial, (0.0, YAW_RATE))
+    case_ft = dataclasses.replace(case, initial=launch)
+    settings = dict(solver=args.solver, rtol=tol, atol=tol, max_steps=8192)
+    _, ft_first = timed(lambda: jf.firing_table(case_ft, els, **settings).range)
+    ft, ft_warm = timed(lambda: jf.firing_table(case_ft, els, **settings))
     rec["firing_table"] = dict(
         elevations=n_tab,
-        warm_s=time.perf_counter() - t,
-        range_m=[float(x) for x in np.asarray(ft[0])],
+        settings=settings,
+        first_call_s=ft_first,
+        warm_s=ft_warm,
+        range_m=[float(x) for x in np.asarray(ft.range)],
+        max_height_m=[float(x) for x in np.asarray(ft.max_height)],
     )
     rec["load_after"] = open("/proc/loadavg").read().split()[:3]
     rec["total_s"] = time.time() - t0
@@ -314,33 +459,51 @@ def write(rec, out_dir):
     stem = f"trajectory_mc_{rec['date'][:10]}{'_quick' if rec['quick'] else ''}"
     with open(os.path.join(out_dir, stem + ".json"), "w") as f:
         json.dump(rec, f, indent=2)
-    j, sc = rec["jaxflight"], rec["scipy_solve_ivp_loop"]
+    j, nb = rec["jaxflight"], rec["numba_soa"]
     lines = [
         f"# trajectory-mc benchmark ({rec['date']})",
         "",
         f"Machine: {rec['machine']}; load average before {rec['load_before']}, after "
-        f"{rec['load_after']}. jax {rec['jax']}. m1_105mm at {rec['elevation_deg']:.0f}°, "
-        f"{rec['shots']} dispersed shots; accuracy on {rec['subset']} shots against "
-        "solve_ivp DOP853 rtol 1e-11.",
+        f"{rec['load_after']}. jax {rec['jax']}, numba {rec['numba']} ({rec['threads']} "
+        f"threads). m1_105mm at {rec['elevation_deg']:.0f}°, {rec['shots']} dispersed shots; "
+        f"accuracy on {rec['subset']} shots against solve_ivp DOP853 rtol 1e-11 (numpy RHS) "
+        "and, in brackets, against jaxflight Dopri8 rtol 1e-12 (same equations).",
         "",
-        "| row | shots/s | max abs Δ range (m) | max abs Δ drift (m) | max abs Δ tof (s) | notes |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| row | shots/s | mean steps | max abs Δ range (m) | max abs Δ drift (m) | "
+        "max abs Δ tof (s) | notes |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for name, r in (("jaxflight", j), ("scipy_solve_ivp_loop", sc)):
-        a = r["accuracy"]
+    for name in ("jaxflight", "jaxflight_tsit5", "numba_soa", "scipy_solve_ivp_loop"):
+        r = rec[name]
+        a, b = r.get("accuracy"), r.get("accuracy_vs_own_reference")
+        cells = ["–"] * 3
+        if a:
+            cells = [
+                f"{a[k]:.2e} ({b[k]:.1e})"
+                for k in ("max_abs_err_range_m", "max_abs_err_drift_m", "max_abs_err_tof_s")
+            ]
+        steps = r.get("mean_steps", r.get("mean_rhs_evaluations"))
         lines.append(
-            f"| {name} | {r['shots_per_s']:.4g} | {a['max_abs_err_range_m']:.2e} | "
-            f"{a['max_abs_err_drift_m']:.2e} | {a['max_abs_err_tof_s']:.2e} | {r['method']} |"
+            f"| {name} | {r['shots_per_s']:.4g} | {steps:.0f} | {' | '.join(cells)} | "
+            f"{r['method']} |"
         )
     lines += [
         "",
         f"jaxflight: {rec['shots']} shots in {j['warm_s']:.1f} s warm, first call "
-        f"{j['first_call_s']:.1f} s (compile ≈ {j['compile_s']:.1f} s), mean {j['mean_steps']:.0f} "
-        f"steps, failed {j['failed']}; range {j['range_mean']:.1f} ± {j['range_std']:.1f} m, "
-        f"drift {j['drift_mean']:.1f} ± {j['drift_std']:.1f} m. jaxflight ÷ scipy loop: "
-        f"{rec['jaxflight_over_scipy']:.0f}×.",
-        f"Firing table: {rec['firing_table']['elevations']} elevations in "
-        f"{rec['firing_table']['warm_s']:.2f} s (warm). Total {rec['total_s']:.0f} s.",
+        f"{j['first_call_s']:.1f} s (compile ≈ {j['compile_s']:.1f} s), failed {j['failed']}; "
+        f"range {j['range_mean']:.1f} ± {j['range_std']:.1f} m, drift {j['drift_mean']:.1f} "
+        f"± {j['drift_std']:.1f} m. 10,000 shots incl. compilation ≈ "
+        f"{rec['jaxflight_10000_shots_estimate_s']:.0f} s.",
+        f"Ratios: jaxflight ÷ numba_soa {rec['jaxflight_over_numba_soa']:.2f}×, ÷ scipy loop "
+        f"{rec['jaxflight_over_scipy']:.0f}×, ÷ jaxflight_tsit5 "
+        f"{rec['jaxflight_over_jaxflight_tsit5']:.2f}×.",
+        f"numba_soa vs jaxflight per shot: max |Δ range| {nb['vs_jaxflight_max_abs_range_m']:.2e} m, "
+        f"|Δ drift| {nb['vs_jaxflight_max_abs_drift_m']:.2e} m, |Δ tof| "
+        f"{nb['vs_jaxflight_max_abs_tof_s']:.2e} s, |Δ steps| {nb['vs_jaxflight_max_abs_steps']}; "
+        f"failed {nb['failed']}; first call {nb['first_call_s']:.0f} s.",
+        f"Firing table ({rec['firing_table']['settings']}): {rec['firing_table']['elevations']} "
+        f"elevations in {rec['firing_table']['warm_s']:.2f} s warm (first call "
+        f"{rec['firing_table']['first_call_s']:.1f} s). Total {rec['total_s']:.0f} s.",
     ]
     with open(os.path.join(out_dir, stem + ".md"), "w") as f:
         f.write("\n".join(lines) + "\n")
