@@ -56,28 +56,22 @@ class MachTable(AbstractCoefficient):
         return interp_held(mach, self.mach, self.values)
 
 
-#: Tables up to this many points are interpolated in the unrolled, search-free form of
-#: `interp_held`; longer ones by `jnp.interp`.
-_UNROLL_POINTS = 32
-
-
 def interp_held(x, grid, values):
     """Piecewise-linear interpolation of `values` over the strictly increasing `grid` at
-    `x`, the end values held outside (the values of `jnp.interp`).
-
-    For a short table it is evaluated without a search or a gather, as
-    `f = v₀ + Σₖ clip((x − gₖ)/(gₖ₊₁ − gₖ), 0, 1) (vₖ₊₁ − vₖ)` (every term is 1 below x's
-    interval, 0 above it): a fixed chain of elementwise operations that XLA fuses, far
-    cheaper under `vmap` on a CPU than `jnp.interp`'s binary search and gathers. Same values to rounding; differentiable in `x`,
-    `grid` and `values`."""
+    `x`, the end values held outside: `jnp.interp`'s arithmetic, with the interval found
+    by comparing `x` with every node (`searchsorted(method="compare_all")`), which XLA
+    fuses, instead of a binary search, which it runs as a loop: far cheaper under `vmap`
+    on a CPU. Differentiable in `x` and `values`."""
     n = grid.shape[-1]
-    if n > _UNROLL_POINTS or n < 2:
+    if n < 2:
         return jnp.interp(x, grid, values)
-    f = values[..., 0]
-    for k in range(n - 1):
-        w = jnp.clip((x - grid[..., k]) / (grid[..., k + 1] - grid[..., k]), 0.0, 1.0)
-        f = f + w * (values[..., k + 1] - values[..., k])
-    return f
+    i = jnp.clip(jnp.searchsorted(grid, x, side="right", method="compare_all"), 1, n - 1)
+    df = values[i] - values[i - 1]
+    dx = grid[i] - grid[i - 1]
+    delta = x - grid[i - 1]
+    f = values[i - 1] + (delta / jnp.where(dx > 0, dx, 1.0)) * df
+    f = jnp.where(x < grid[0], values[0], f)
+    return jnp.where(x > grid[-1], values[-1], f)
 
 
 def _strictly_increasing(name, axis, x):

@@ -62,7 +62,7 @@ def test_mach_table_holds_its_ends_and_is_differentiable():
     np.testing.assert_allclose(np.asarray(g), [0.0, 0.5, 0.5, 0.0], rtol=1e-14)
 
 
-@pytest.mark.parametrize("n", [12, 40])  # the unrolled form and the `jnp.interp` fallback
+@pytest.mark.parametrize("n", [2, 40])
 def test_mach_table_interpolation_against_numpy(n):
     # `interp_held` against numpy's np.interp (held ends) inside, outside and on the nodes,
     # and its derivatives against central differences (x) and the hat weights (values).
