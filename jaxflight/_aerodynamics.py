@@ -35,7 +35,7 @@ class MachTable(AbstractCoefficient):
     - `mach`: strictly increasing Mach numbers, shape (n,).
     - `values`: coefficient values at those Mach numbers, shape (n,), differentiable.
 
-    Outside the table the end values are held (`jnp.interp`).
+    Outside the table the end values are held (as `jnp.interp`).
     """
 
     mach: Float[Array, " n"]
@@ -53,7 +53,25 @@ class MachTable(AbstractCoefficient):
             raise ValueError(f"MachTable `mach` must be strictly increasing: {self.mach}.")
 
     def __call__(self, mach, aoa=0.0):
-        return jnp.interp(mach, self.mach, self.values)
+        return interp_held(mach, self.mach, self.values)
+
+
+def interp_held(x, grid, values):
+    """Piecewise-linear interpolation of `values` over the strictly increasing `grid` at
+    `x`, the end values held outside: `jnp.interp`'s arithmetic, with the interval found
+    by comparing `x` with every node (`searchsorted(method="compare_all")`), which XLA
+    fuses, instead of a binary search, which it runs as a loop: far cheaper under `vmap`
+    on a CPU. Differentiable in `x` and `values`."""
+    n = grid.shape[-1]
+    if n < 2:
+        return jnp.interp(x, grid, values)
+    i = jnp.clip(jnp.searchsorted(grid, x, side="right", method="compare_all"), 1, n - 1)
+    df = values[i] - values[i - 1]
+    dx = grid[i] - grid[i - 1]
+    delta = x - grid[i - 1]
+    f = values[i - 1] + (delta / jnp.where(dx > 0, dx, 1.0)) * df
+    f = jnp.where(x < grid[0], values[0], f)
+    return jnp.where(x > grid[-1], values[-1], f)
 
 
 def _strictly_increasing(name, axis, x):
@@ -68,7 +86,8 @@ def _strictly_increasing(name, axis, x):
 
 def _bracket(x, grid):
     """Lower index and weight of `x` in `grid`, the weight clipped to [0, 1] (held ends)."""
-    i = jnp.clip(jnp.searchsorted(grid, x, side="right") - 1, 0, grid.shape[0] - 2)
+    i = jnp.searchsorted(grid, x, side="right", method="compare_all")
+    i = jnp.clip(i - 1, 0, grid.shape[0] - 2)
     w = (x - grid[i]) / (grid[i + 1] - grid[i])
     return i, jnp.clip(w, 0.0, 1.0)
 
