@@ -67,7 +67,7 @@ def run(args) -> int:
     rows = table.rows()
     wall = time.perf_counter() - t0
     units = {**FIRING_TABLE_COLUMNS, **case.model().summary_units}
-    n_bad = int(np.sum(rows["result"] != RESULTS.successful))
+    n_bad = int(np.sum(rows["result"] != RESULTS.code(RESULTS.successful)))
     if args.out:
         table.to_csv(args.out, units=units)
     if args.json:

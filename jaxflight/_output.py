@@ -129,7 +129,7 @@ def summary(sol: FlightSolution) -> dict:
         "num_steps": int(sol.stats["num_steps"]),
         "num_rejected_steps": int(sol.stats["num_rejected_steps"]),
     }
-    if int(valid.sum()) < 3 and code != RESULTS.successful:
+    if int(valid.sum()) < 3 and code != RESULTS.code(RESULTS.successful):
         info["note"] = (
             f"only {int(valid.sum())} save point(s) before the stop at {stop_time:.6g} s: "
             "extremes between save points are not seen; reduce [run] save_interval."

@@ -19,20 +19,18 @@ DEFAULT_MAX_STEPS = 200_000
 
 
 def _result_code(model, params, sol, t_stop, y_stop):
+    """The run's [`RESULTS`][jaxflight.RESULTS] item from diffrax's, as an integer code."""
     dr = diffrax.RESULTS
-    return jnp.select(
-        [
-            sol.result == dr.successful,
-            sol.result == dr.event_occurred,
-            sol.result == dr.max_steps_reached,
-        ],
-        [
-            model.final_result(params, t_stop, y_stop),
-            model.stop_result(params, t_stop, y_stop),
-            jnp.asarray(RESULTS.max_steps_reached),
-        ],
+    result = RESULTS.where(
+        sol.result == dr.successful,
+        model.final_result(params, t_stop, y_stop),
         RESULTS.solver_failed,
     )
+    result = RESULTS.where(
+        sol.result == dr.event_occurred, model.stop_result(params, t_stop, y_stop), result
+    )
+    result = RESULTS.where(sol.result == dr.max_steps_reached, RESULTS.max_steps_reached, result)
+    return RESULTS.code(result)
 
 
 @eqx.filter_jit

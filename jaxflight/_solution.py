@@ -18,8 +18,12 @@ class FlightSolution(eqx.Module):
     - `p_over_omega1`: p/ω₁ with ω₁ the nutation frequency (eq. 3.8) at the current spin.
     - `valid`: True where the save time was reached; after a stop (`diverged`, failure)
       the remaining entries hold the state at the stop.
-    - `result`: an integer [`jaxflight.RESULTS`][] code. `stop_time`: time (s) at
-      which the integration ended (the duration when successful).
+    - `result`: the integer code (int32 array) of the run's [`jaxflight.RESULTS`][] item,
+      as every solution and batched output stores it (so runs stack, and files and JSON
+      keep the codes): `RESULTS.name(sol.result)`, `sol.result_name`, or compare as
+      `RESULTS.item(sol.result) == RESULTS.diverged` (or `sol.result ==
+      RESULTS.code(RESULTS.diverged)`). `stop_time`: time (s) at which the integration
+      ended (the duration when successful).
     - `state`: the model's raw state at each save time, shape (n, state).
     - `stats`: the solver's statistics (`num_steps`, `num_accepted_steps`,
       `num_rejected_steps`, `max_steps`).
@@ -81,7 +85,7 @@ class FlightSolution(eqx.Module):
     @property
     def succeeded(self):
         """True where the run reached its final time."""
-        return self.result == RESULTS.successful
+        return self.result == RESULTS.code(RESULTS.successful)
 
     # Conveniences mirroring `jaxflight simulate` (the writers live in `_output.py`).
 

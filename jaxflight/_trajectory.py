@@ -244,7 +244,7 @@ def _settings(case, overrides: dict) -> dict:
 def _grow(s: dict, results) -> dict | None:
     """Settings with a 4× step budget if a shot ran out of steps under the first budget."""
     limit = s.get("max_steps_limit")
-    hit = np.any(np.asarray(results) == RESULTS.max_steps_reached)
+    hit = np.any(np.asarray(results) == RESULTS.code(RESULTS.max_steps_reached))
     if not hit or limit is None or s["max_steps"] >= limit:
         return None
     return {**s, "max_steps": min(4 * s["max_steps"], limit)}
@@ -475,7 +475,7 @@ def aim(
     s = _settings(case, settings)
     grid = np.radians(np.linspace(1.0, 88.0, int(scan)))
     table = firing_table(case, grid, **settings)
-    ok = np.asarray(table.result) == RESULTS.successful
+    ok = np.asarray(table.result) == RESULTS.code(RESULTS.successful)
     if not ok.any():
         raise ValueError(
             f"no shot of the elevation scan landed within [run] duration = {s['duration']:g} s; "
@@ -536,7 +536,7 @@ def aim(
         e = lo - r_lo * (hi - lo) / (r_hi - r_lo)
     for it in np.arange(1, max_iterations + 1).tolist():
         r, slope, drift, res, tof = evaluate(e)
-        if res != RESULTS.successful:
+        if res != RESULTS.code(RESULTS.successful):
             raise ValueError(
                 f"the shot at {math.degrees(e):.6g} deg did not land ({RESULTS.name(res)}); "
                 "raise [run] duration."

@@ -62,7 +62,9 @@ def trajectory_summary(case, sol, wall: float) -> dict:
     values = model.summaries(sol)
     code = int(sol.result)
     info = {"result": RESULTS.name(code)}
-    info["message"] = "reached the ground" if code == RESULTS.successful else RESULTS.message(code)
+    info["message"] = (
+        "reached the ground" if code == RESULTS.code(RESULTS.successful) else RESULTS.message(code)
+    )
     units = {}
     for key in SUMMARY_KEYS:
         if key in values:

@@ -95,7 +95,7 @@ dispersion = dict(case.dispersion, k1={"dist": "uniform", "low": 0.02, "high": 0
 
 def surrogate_and_p(out):
     soft = jnp.mean(jax.nn.sigmoid((out.max_total_aoa - 0.35) / 0.1))
-    return jnp.stack([soft, jnp.mean(out.result == jf.RESULTS.diverged)])
+    return jnp.stack([soft, jnp.mean(out.result == jf.RESULTS.code("diverged"))])
 
 
 f, _ = jf.statistic_function(

@@ -225,7 +225,7 @@ def one_entry(c, at, p0):
     s = jf.simulate(jf.Reentry(), config, initial, duration=DURATION, ts=ts_mc, max_steps=400_000)
     near = (jnp.abs(s.p_over_omega1 - 1.0) <= 0.1) & s.valid
     reached = jnp.max(jnp.where(s.valid, s.p_over_omega1, 0.0)) >= 0.9
-    locked = (jnp.sum(near) * dt_mc >= 2.0) | (reached & (s.result == jf.RESULTS.diverged))
+    locked = (jnp.sum(near) * dt_mc >= 2.0) | (reached & (s.result == jf.RESULTS.code("diverged")))
     m = reentry_multiple_scales(config, initial, ts_mc)
     return locked, reached, jnp.isfinite(m.resonance_time), jnp.max(s.roll_rate)
 

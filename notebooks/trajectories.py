@@ -56,7 +56,7 @@ pm = jf.load_case("point_mass_105mm")
 mil = np.arange(100.0, 1500.0, 100.0 if QUICK else 25.0)
 table = jf.firing_table(pm, mil * 2 * np.pi / 6400)
 rows = table.rows()
-assert (rows["result"] == jf.RESULTS.successful).all()
+assert (rows["result"] == jf.RESULTS.code("successful")).all()
 for i in range(0, len(mil), max(1, len(mil) // 8)):
     print(
         f"QE {rows['elevation_mil'][i]:6.0f} mil: range {rows['range'][i]:8.1f} m, "

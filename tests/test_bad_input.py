@@ -495,7 +495,7 @@ def test_summary_reports_stop_state_and_no_nan():
         aoa=[0.12, 1.0, 1.0],
         roll_rate=[0.0, 55.0, 55.0],
         p_over_omega1=[0.0, math.nan, math.nan],
-        result=jf.RESULTS.diverged,
+        result=jf.RESULTS.code("diverged"),
         stop_time=0.3,
     )
     info = summary(sol)

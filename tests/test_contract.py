@@ -45,6 +45,12 @@ def test_registered_models_declare_the_contract(name):
     assert dy.shape == y0.shape and bool(jnp.all(jnp.isfinite(dy)))
     assert float(model.to_independent(params, jnp.asarray(0.0))) == 0.0
     assert float(model.independent_rate(params)) > 0.0
+    # Outcomes are RESULTS items (the enumeration), not bare integers.
+    t0 = jnp.asarray(0.0)
+    for outcome in (model.final_result(params, t0, y0), model.stop_result(params, t0, y0)):
+        assert isinstance(outcome, jf.RESULTS), type(outcome)
+    nan_state = jnp.full_like(y0, jnp.nan)
+    assert jf.RESULTS.name(model.stop_result(params, t0, nan_state)) == "nonfinite"
 
 
 def test_simulate_rejects_the_wrong_initial_state_type():
@@ -73,7 +79,11 @@ def test_stop_state_does_not_depend_on_the_save_grid(table1_case):
     # Diverging between save points: the stop state is at the aoa_limit crossing.
     init = jf.ModalInitialState(k1=0.35, k2=0.0, roll_rate=0.0)
     div = jf.simulate(model, c.config, init, duration=3.0, ts=jnp.array([0.0, 2.0]), aoa_limit=1.0)
-    assert int(div.result) == jf.RESULTS.diverged
+    assert int(div.result) == jf.RESULTS.code("diverged")
+    assert (
+        bool(jf.RESULTS.item(div.result) == jf.RESULTS.diverged) and div.result_name == "diverged"
+    )
+    assert div.result.dtype == jnp.int32 and not bool(div.succeeded)
     assert abs(complex(div.stop_xi)) > 1.0 > float(np.max(np.abs(np.asarray(div.xi)[:1])))
     summaries = model.summaries(div)
     assert set(summaries) == set(jf.CoupledYawRoll.summary_units)

@@ -159,7 +159,7 @@ def test_steady_roll_from_long_coupled_simulation(table1_case):
     for cfg in (cant, drag):
         params = cfg.nondimensional()
         sol = jf.simulate(jf.CoupledYawRoll(), params, init, duration=40.0, ts=ts)
-        assert int(sol.result) == jf.RESULTS.successful
+        assert int(sol.result) == jf.RESULTS.code("successful")
         pbar_end = (
             float(sol.roll_rate[-1])
             * float(params.diameter)

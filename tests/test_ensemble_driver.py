@@ -241,7 +241,7 @@ def test_failed_samples_flagged_counted_and_isolated(tmp_path, capsys):
     text = capsys.readouterr().out
     ds = xr.load_dataset(out)
     codes = ds["result"].values
-    bad = np.flatnonzero(codes == jf.RESULTS.solver_failed)
+    bad = np.flatnonzero(codes == jf.RESULTS.code("solver_failed"))
     assert bad.size >= 1 and np.sum(codes == 0) >= 8
     assert rc == 3
     assert "FAILED samples" in text and f"solver_failed {bad.size}" in text

@@ -75,10 +75,10 @@ def test_matches_simulate_every_model(name, table1_case):
     out = engine.run_chunk(
         model, params, *_resolve(params, s), engine.EnsembleSettings(duration=duration)
     )
-    assert np.all(np.asarray(out.result) == jf.RESULTS.successful)
+    assert np.all(np.asarray(out.result) == jf.RESULTS.code("successful"))
     for i in range(3):
         ref = _reference(model, params, s, i, duration)
-        assert int(ref.result) == jf.RESULTS.successful
+        assert int(ref.result) == jf.RESULTS.code("successful")
         np.testing.assert_allclose(out.final_xi[i], ref.xi[-1], rtol=0, atol=1e-6)
         np.testing.assert_allclose(out.final_roll_rate[i], ref.roll_rate[-1], rtol=1e-6, atol=1e-9)
         np.testing.assert_allclose(out.final_state[i], ref.state[-1], rtol=1e-6, atol=1e-6)
@@ -159,9 +159,9 @@ def test_traced_call_flags_samples_missing_the_tolerance(table1_case):
     settings = engine.EnsembleSettings(duration=1.0, dt=0.2)
     traced = jax.jit(lambda *a: engine.run_chunk(jf.CoupledYawRoll(), params, *a, settings))(*init)
     assert np.all(np.asarray(traced.error_ratio) > 1.0)
-    assert np.all(np.asarray(traced.result) == jf.RESULTS.solver_failed)
+    assert np.all(np.asarray(traced.result) == jf.RESULTS.code("solver_failed"))
     eager = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings)
-    assert np.all(np.asarray(eager.result) == jf.RESULTS.successful)
+    assert np.all(np.asarray(eager.result) == jf.RESULTS.code("successful"))
     assert np.all(np.asarray(eager.error_ratio) <= 1.0)
     assert np.all(np.asarray(eager.step_level) > 0)
 
@@ -173,7 +173,7 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
     s = _samples(4, seed=6)
     xi0, dxi0, phi0, pbar0 = _resolve(params, s)
     clean = engine.run_chunk(jf.CoupledYawRoll(), params, xi0, dxi0, phi0, pbar0, settings)
-    assert np.all(np.asarray(clean.result) == jf.RESULTS.successful)
+    assert np.all(np.asarray(clean.result) == jf.RESULTS.code("successful"))
     # Sample 4 starts near the limit with a large nutation: it diverges. Sample 5 is NaN.
     # Sample 6 has a NaN parameter (per-sample C_mα), which makes its state NaN.
     big = jf.ModalInitialState(k1=0.45, k2=0.04).resolve(params)
@@ -185,8 +185,8 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
     bad_params = eqx.tree_at(lambda p: p.Cma, params, cma)
     out = engine.run_chunk(jf.CoupledYawRoll(), bad_params, xi_b, dxi_b, phi_b, pbar_b, settings)
     res = np.asarray(out.result)
-    assert res[4] == jf.RESULTS.diverged
-    assert res[5] == jf.RESULTS.nonfinite and res[6] == jf.RESULTS.nonfinite
+    assert res[4] == jf.RESULTS.code("diverged")
+    assert res[5] == jf.RESULTS.code("nonfinite") and res[6] == jf.RESULTS.code("nonfinite")
     # Same to rounding (XLA may vectorise a different batch length differently).
     np.testing.assert_allclose(out.final_state[:4], clean.final_state, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(out.max_total_aoa[:4], clean.max_total_aoa, rtol=1e-13)
@@ -205,7 +205,7 @@ def test_diverged_and_nan_samples_are_isolated(table1_case):
         ts=jnp.array([0.0, 6.0]),
         aoa_limit=0.5,
     )
-    assert int(ref.result) == jf.RESULTS.diverged
+    assert int(ref.result) == jf.RESULTS.code("diverged")
     assert (
         abs(float(out.stop_time[4]) - float(ref.stop_time))
         <= settings.step / settings.aoa_substeps + 1e-9
@@ -235,14 +235,17 @@ def test_unstable_step_flagged_from_stability_function(method, table1_case):
     ka2 = (np.array([0.97, 1.03]) * boundary / h + params.CD) / -params.Clp
     p2 = eqx.tree_at(lambda p: p.ka2, params, jnp.asarray(ka2))
     out = engine.run_chunk(jf.CoupledYawRoll(), p2, *_resolve(p2, _samples(2, seed=7)), settings)
-    assert np.asarray(out.result).tolist() == [jf.RESULTS.successful, jf.RESULTS.solver_failed]
+    assert np.asarray(out.result).tolist() == [
+        jf.RESULTS.code("successful"),
+        jf.RESULTS.code("solver_failed"),
+    ]
     assert float(out.stop_time[1]) == 0.0 and float(out.stop_time[0]) == pytest.approx(1.0)
     controlled = engine.EnsembleSettings(duration=1.0, method=method)
     out = engine.run_chunk(jf.CoupledYawRoll(), p2, *_resolve(p2, _samples(2, seed=7)), controlled)
     # Both are integrated (sample 1 reaches large yaw with this extreme roll damping, an
     # outcome sensitive to the step: only its integration is checked).
-    assert int(out.result[0]) == jf.RESULTS.successful
-    assert int(out.result[1]) != jf.RESULTS.solver_failed and float(out.stop_time[1]) > 0.0
+    assert int(out.result[0]) == jf.RESULTS.code("successful")
+    assert int(out.result[1]) != jf.RESULTS.code("solver_failed") and float(out.stop_time[1]) > 0.0
     assert np.all(np.asarray(out.error_ratio) <= 1.0)
     assert np.all(np.asarray(out.step_level) >= 1)
 
@@ -286,7 +289,9 @@ def test_threads_do_not_change_results(table1_case):
     settings = engine.EnsembleSettings(duration=6.0, tile=64, aoa_limit=0.5)
     one = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=1)
     res = np.asarray(one.result)
-    assert np.any(res == jf.RESULTS.diverged) and np.any(res == jf.RESULTS.successful)
+    assert np.any(res == jf.RESULTS.code("diverged")) and np.any(
+        res == jf.RESULTS.code("successful")
+    )
     for threads in (2, 3, 8):
         _assert_outputs_equal(
             one, engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=threads)
@@ -597,7 +602,7 @@ def test_certain_crossing_step_is_exempt_from_the_error_check(monkeypatch):
     exempt, fine = run(3), run(5)
     monkeypatch.setattr(engine, "_CROSSING_SAFETY", math.inf)
     counted = run(3)
-    div = np.asarray(exempt.result) == jf.RESULTS.diverged
+    div = np.asarray(exempt.result) == jf.RESULTS.code("diverged")
     assert 0 < div.sum() < len(div)
     for name in ("result", "stop_time", "final_state", "max_total_aoa"):
         np.testing.assert_array_equal(getattr(exempt, name), getattr(counted, name))

@@ -48,9 +48,11 @@ def _study(name, n, seed=0):
 def _check(raw, refs, out):
     diverged, max_aoa, p_end = refs[:, 0].astype(bool), refs[:, 1], refs[:, 2]
     result = np.asarray(out.result)
-    assert np.all(np.isin(result, [jf.RESULTS.successful, jf.RESULTS.diverged])), result
+    assert np.all(np.isin(result, [jf.RESULTS.code("successful"), jf.RESULTS.code("diverged")])), (
+        result
+    )
     assert np.all(np.asarray(out.error_ratio) <= 1.0)
-    np.testing.assert_array_equal(result == jf.RESULTS.diverged, diverged)
+    np.testing.assert_array_equal(result == jf.RESULTS.code("diverged"), diverged)
     ok = ~diverged
     np.testing.assert_allclose(np.asarray(out.max_total_aoa)[ok], max_aoa[ok], rtol=0, atol=AOA_TOL)
     np.testing.assert_allclose(

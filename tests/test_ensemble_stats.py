@@ -89,7 +89,7 @@ def _fake_dataset(n=400, seed=0):
     theta1 = rng.uniform(0, 2 * np.pi, n)
     aoa = k1 * (1.2 + 0.3 * np.cos(theta1))
     result = np.where(aoa > 0.45, 1, 0).astype(np.int32)
-    result[:2] = jf.RESULTS.nonfinite
+    result[:2] = jf.RESULTS.code("nonfinite")
     ds = xr.Dataset(
         {
             "k1": ("sample", k1, {"units": "rad"}),
@@ -175,7 +175,7 @@ def test_statistic_function_takes_the_step_the_error_control_chose():
 
     def failed_and_mean(out):
         return jnp.stack(
-            [jnp.sum(out.result == jf.RESULTS.solver_failed), jnp.mean(out.max_total_aoa)]
+            [jnp.sum(out.result == jf.RESULTS.code("solver_failed")), jnp.mean(out.max_total_aoa)]
         )
 
     f, x0 = statistic_function(case, failed_and_mean, wrt=("Cl0",), n_samples=4, seed=0)

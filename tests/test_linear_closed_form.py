@@ -32,7 +32,7 @@ def test_linear_matches_epicyclic_30s(table1_case, model):
         atol=1e-14,
         solver=diffrax.Dopri8(),
     )
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     xi0, dxi0, _, pbar = (np.asarray(v) for v in init.resolve(params))
     exact = epicyclic_closed_form(
         params, complex(xi0), complex(dxi0), float(pbar), np.asarray(sol.arclength)

@@ -142,7 +142,7 @@ def test_closed_form_matches_linear_tricyclic(which, table1_case, mccoy_case):
     sol = jf.simulate(
         jf.LinearTricyclic(), config, init, duration=duration, ts=ts, rtol=1e-11, atol=1e-13
     )
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     motion = tricyclic_solution(config, init)
     scale = np.max(np.abs(sol.xi))
     err = np.max(np.abs(motion.xi(sol.arclength) - sol.xi)) / scale

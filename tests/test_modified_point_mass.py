@@ -36,7 +36,7 @@ def test_vacuum_parabola():
     """Aerodynamic forces off (C_Mα kept for the yaw of repose): the vacuum parabola."""
     v0, e = 205.0, np.radians(40.0)
     sol = _run(_aero(Cma=3.55), v0=v0, elevation=e, twist=18.0)
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     np.testing.assert_allclose(float(sol.time_of_flight), 2 * v0 * np.sin(e) / G0, rtol=1e-9)
     np.testing.assert_allclose(float(sol.range), v0**2 * np.sin(2 * e) / G0, rtol=1e-9)
     np.testing.assert_allclose(float(sol.max_height), (v0 * np.sin(e)) ** 2 / (2 * G0), rtol=1e-9)
@@ -89,7 +89,7 @@ def test_105mm_against_six_dof():
     muzzle yaw adds yaw drag the MPM does not have)."""
     mpm = jf.load_case(CASES / "m1_105mm_mpm.toml").simulate()
     six = jf.load_case(CASES / "m1_105mm.toml").simulate()
-    assert int(mpm.result) == int(six.result) == jf.RESULTS.successful
+    assert int(mpm.result) == int(six.result) == jf.RESULTS.code("successful")
     np.testing.assert_allclose(float(mpm.range), float(six.range), rtol=3e-3)
     np.testing.assert_allclose(float(mpm.time_of_flight), float(six.time_of_flight), rtol=3e-3)
     np.testing.assert_allclose(float(mpm.max_height), float(six.max_height), rtol=3e-3)

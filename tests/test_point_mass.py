@@ -91,7 +91,7 @@ def _scipy_reference(wind):
 @pytest.mark.slow
 def test_vacuum_parabola():
     sol = _run(cd=np.zeros_like(CD))
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     vy = V0 * np.sin(ELEVATION)
     np.testing.assert_allclose(float(sol.range), V0**2 * np.sin(2 * ELEVATION) / G0, rtol=1e-9)
     np.testing.assert_allclose(float(sol.time_of_flight), 2 * vy / G0, rtol=1e-9)
@@ -107,7 +107,7 @@ def test_vacuum_parabola():
 def test_drag_against_scipy(wind):
     sol = _run(wind=wind)
     ref = _scipy_reference(wind)
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     for key in ("range", "time_of_flight", "max_height", "impact_speed"):
         np.testing.assert_allclose(float(getattr(sol, key)), ref[key], rtol=1e-8, err_msg=key)
     np.testing.assert_allclose(float(sol.drift), ref["drift"], rtol=1e-8, atol=1e-8)
@@ -117,7 +117,7 @@ def test_drag_against_scipy(wind):
 
 def test_not_landed_is_reported():
     sol = _run(duration=20.0)
-    assert int(sol.result) == jf.RESULTS.max_duration
+    assert int(sol.result) == jf.RESULTS.code("max_duration")
     assert float(sol.stop_time) == pytest.approx(20.0)
     assert float(sol.stop_state[1]) > 0.0
 

@@ -35,7 +35,7 @@ def case():
 def _run(config, initial, duration):
     ts = np.linspace(0.0, duration, N)
     sol = jf.simulate(jf.Reentry(), config, initial, duration=duration, ts=ts, rtol=RTOL, atol=ATOL)
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     return ts, sol
 
 

@@ -238,7 +238,7 @@ def test_reentry_equals_six_dof_over_the_entry(entry_case):
         rtol=1e-11,
         atol=1e-13,
     )
-    assert int(sol_r.result) == jf.RESULTS.successful
+    assert int(sol_r.result) == jf.RESULTS.code("successful")
 
     def six_dof(c):
         cfg = eqx.tree_at(lambda k: k.cg_offset, entry_case.config, jnp.asarray(c))
@@ -247,7 +247,7 @@ def test_reentry_equals_six_dof_over_the_entry(entry_case):
         )
 
     sol = six_dof(VEH["cg_offset"])
-    assert int(sol.result) == jf.RESULTS.successful  # reached the ground 30.48 km below
+    assert int(sol.result) == jf.RESULTS.code("successful")  # reached the ground 30.48 km below
     assert float(sol.stop_time) == pytest.approx(float(sol_r.stop_time), abs=0.05)
     both = np.asarray(sol.valid) & np.asarray(sol_r.valid)
     small = both & (np.asarray(sol.total_aoa) < np.radians(5.0))

@@ -53,7 +53,7 @@ def test_vacuum_parabola():
     sol = _run(
         _aero(), v0=v0, elevation=e, duration=40.0, limit=3.0, twist=18.0, yaw_rate=(0.5, 1.0)
     )
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     tof = 2 * v0 * np.sin(e) / G0
     np.testing.assert_allclose(float(sol.time_of_flight), tof, rtol=1e-9)
     np.testing.assert_allclose(float(sol.range), v0**2 * np.sin(2 * e) / G0, rtol=1e-9)
@@ -96,7 +96,7 @@ def test_drag_only_equals_point_mass(wind):
         ts=ts,
         **TIGHT,
     )
-    assert int(sol.result) == int(pm.result) == jf.RESULTS.successful
+    assert int(sol.result) == int(pm.result) == jf.RESULTS.code("successful")
     for key in ("range", "time_of_flight", "max_height", "impact_speed"):
         np.testing.assert_allclose(float(getattr(sol, key)), float(getattr(pm, key)), rtol=1e-8)
     np.testing.assert_allclose(float(sol.drift), float(pm.drift), rtol=1e-8, atol=1e-9)
@@ -108,7 +108,7 @@ def test_twist_direction_sets_drift_side():
     aero = _aero(**SHELL)
     right = _run(aero, twist=18.0, yaw_rate=(0.0, 1.44))
     left = _run(aero, twist=-18.0, yaw_rate=(0.0, 1.44))
-    assert int(right.result) == int(left.result) == jf.RESULTS.successful
+    assert int(right.result) == int(left.result) == jf.RESULTS.code("successful")
     assert float(right.drift) > 0.5 and float(left.drift) < -0.5
     np.testing.assert_allclose(float(left.drift), -float(right.drift), rtol=1e-7)
     np.testing.assert_allclose(float(left.range), float(right.range), rtol=1e-10)
@@ -127,7 +127,7 @@ def test_bad_launch_input():
 
 def test_max_duration_flagged():
     sol = _run(_aero(), elevation=np.radians(40.0), duration=5.0)
-    assert int(sol.result) == jf.RESULTS.max_duration
+    assert int(sol.result) == jf.RESULTS.code("max_duration")
 
 
 def _six_dof_and_coupled(scale):
@@ -257,7 +257,7 @@ def mccoy_308():
 def test_mccoy_308_yaw_history(mccoy_308):
     """Ex. 9.1: first maximum yaw ≈ 2.0°, ≈ 1.75° at 180–200 yd, ≈ 2.2° at 580–600 yd."""
     sol, yards, yaw = mccoy_308
-    assert int(sol.result) == jf.RESULTS.successful and yards[-1] > 1000.0
+    assert int(sol.result) == jf.RESULTS.code("successful") and yards[-1] > 1000.0
     first = np.argmax((yaw[1:-1] > yaw[:-2]) & (yaw[1:-1] >= yaw[2:])) + 1
     assert yards[first] < 10.0
     np.testing.assert_allclose(yaw[first], 2.0, atol=0.1)
@@ -298,7 +298,7 @@ def test_mccoy_105mm_ranges(v0, qe, rate, published_range, published_tof, summit
     sol = jf.simulate(
         case.model(), case.config, shot, duration=150.0, save_every=0.01, rtol=1e-8, atol=1e-8
     )
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     np.testing.assert_allclose(float(sol.range), published_range, rtol=0.03)
     np.testing.assert_allclose(float(sol.time_of_flight), published_tof, rtol=0.03)
     np.testing.assert_allclose(float(sol.max_height), summit, rtol=0.03)

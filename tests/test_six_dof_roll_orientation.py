@@ -183,7 +183,7 @@ def test_table1_missile_case_flies_in_six_dof():
     muzzle speed (the ground is at the muzzle altitude)."""
     case = jf.load_case(Path(jf.__file__).parent / "cases" / "table1_6dof.toml")
     sol = case.simulate()
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     valid = np.asarray(sol.valid)
     p = np.asarray(sol.roll_rate)[valid]
     assert p[0] == 0.0 and 50.0 < p[-1] < 95.0

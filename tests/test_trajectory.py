@@ -64,9 +64,9 @@ def test_firing_table_vacuum_closed_form(vacuum_table):
     landed = tof < 40.7
     assert landed.sum() == len(SCAN) - 1
     res = np.asarray(t.result)
-    assert (res[landed] == jf.RESULTS.successful).all()
+    assert (res[landed] == jf.RESULTS.code("successful")).all()
     # A shot still in the air at `duration` is flagged, not truncated silently.
-    assert (res[~landed] == jf.RESULTS.max_duration).all()
+    assert (res[~landed] == jf.RESULTS.code("max_duration")).all()
     np.testing.assert_allclose(
         np.asarray(t.range)[landed], (V0**2 * np.sin(2 * SCAN) / G0)[landed], rtol=1e-9
     )
@@ -225,7 +225,7 @@ def test_six_dof_firing_table_drift_sides(m1):
     right = jf.firing_table(m1, e)
     left_case = dataclasses.replace(m1, initial=eqx.tree_at(lambda s: s.twist, m1.initial, -18.0))
     left = jf.firing_table(left_case, e)
-    assert (np.asarray(right.result) == jf.RESULTS.successful).all()
+    assert (np.asarray(right.result) == jf.RESULTS.code("successful")).all()
     assert (np.asarray(right.drift) > 50.0).all() and (np.asarray(left.drift) < -50.0).all()
     np.testing.assert_allclose(np.asarray(left.drift), -np.asarray(right.drift), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(left.range), np.asarray(right.range), rtol=1e-9)

@@ -138,7 +138,7 @@ def test_point_mass_in_wind_profile_against_scipy():
     y0 = [0, 0, 0, V0 * np.cos(ELEVATION), V0 * np.sin(ELEVATION), 0]
     ref = solve_ivp(rhs, (0, DURATION), y0, method="DOP853", rtol=1e-13, atol=1e-10, events=ground)
     hit = ref.y_events[0][0]
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     np.testing.assert_allclose(float(sol.range), hit[0], rtol=1e-8)
     np.testing.assert_allclose(float(sol.drift), hit[2], rtol=1e-7)
     assert float(sol.drift) > 5.0
@@ -288,7 +288,7 @@ def test_one_environment_for_the_three_models():
         aero = jf.SixDofAerodynamics(CD=table, CLa=zero, Cma=cma)
         config = jf.SixDofConfiguration(vehicle=vehicle, aero=aero, **env)
         sol = jf.simulate(model, config, launch, duration=DURATION, ts=TS, aoa_limit=3.0, **TIGHT)
-        assert int(sol.result) == jf.RESULTS.successful
+        assert int(sol.result) == jf.RESULTS.code("successful")
         for key in ("range", "drift", "time_of_flight", "max_height", "impact_speed"):
             np.testing.assert_allclose(
                 float(getattr(sol, key)), float(getattr(pm, key)), rtol=1e-8, err_msg=key

@@ -111,7 +111,7 @@ def same_settings(case):
 
 def test_engine_matches_simulate_per_sample(chunk, reference, same_settings):
     landed = np.arange(len(V0)) != LATE
-    assert np.all(np.asarray(chunk.result)[landed] == jaxflight.RESULTS.successful)
+    assert np.all(np.asarray(chunk.result)[landed] == jaxflight.RESULTS.code("successful"))
     assert np.all(np.asarray(chunk.error_ratio)[landed] <= 1.0)
     for key in ("range", "time_of_flight", "impact_speed", "impact_angle", "max_height"):
         got = np.asarray(chunk.summaries[key])[landed]
@@ -139,7 +139,7 @@ def test_vacuum_parabola_closed_form(chunk):
 
 
 def test_shot_that_cannot_land_is_max_duration(chunk):
-    assert int(chunk.result[LATE]) == jaxflight.RESULTS.max_duration
+    assert int(chunk.result[LATE]) == jaxflight.RESULTS.code("max_duration")
     assert float(chunk.stop_time[LATE]) == pytest.approx(DURATION, rel=1e-12)
     assert float(chunk.final_state[LATE, 1]) > 100.0  # still in the air
     # Vacuum: the state at `duration` in closed form.
@@ -193,7 +193,7 @@ def test_trajectory_summary_estimators():
     x = 1000.0 + 3.0 * rng.standard_normal(n)
     z = 2.0 + 3.0 * rng.standard_normal(n)
     result = np.zeros(n, np.int32)
-    result[0] = jaxflight.RESULTS.max_duration
+    result[0] = jaxflight.RESULTS.code("max_duration")
     ds = xr.Dataset(
         {
             "range": ("sample", x),
@@ -275,7 +275,7 @@ def test_six_dof_engine_matches_simulate_105mm():
     settings = jaxflight.EnsembleSettings(duration=10.0, rtol=1e-8, atol=1e-8)
     params, y0 = apply_samples_model(case, model, values)
     out = run_model_chunk(model, params, y0, settings)
-    assert np.all(np.asarray(out.result) == jaxflight.RESULTS.successful)
+    assert np.all(np.asarray(out.result) == jaxflight.RESULTS.code("successful"))
     for i in range(2):
         config, initial = case.replaced({k: v[i] for k, v in values.items()})
         ref = jaxflight.simulate(

@@ -56,7 +56,7 @@ def test_divergence_is_reported_not_nan(table1_case):
     sol = jf.simulate(
         jf.CoupledYawRoll(), table1_case.config, init, duration=5.0, save_every=0.01, aoa_limit=1.0
     )
-    assert int(sol.result) == jf.RESULTS.diverged
+    assert int(sol.result) == jf.RESULTS.code("diverged")
     assert float(sol.stop_time) < 5.0
     for arr in (sol.xi, sol.roll_rate, sol.time, sol.xi_rate):
         assert np.all(np.isfinite(np.asarray(arr)))
@@ -66,14 +66,14 @@ def test_divergence_is_reported_not_nan(table1_case):
     ok = jf.simulate(
         jf.CoupledYawRoll(), table1_case.config, jf.ModalInitialState(k1=0.1), duration=5.0
     )
-    assert int(ok.result) == jf.RESULTS.successful and bool(np.all(ok.valid))
+    assert int(ok.result) == jf.RESULTS.code("successful") and bool(np.all(ok.valid))
 
 
 def test_max_steps_reported(table1_case):
     sol = jf.simulate(
         jf.CoupledYawRoll(), table1_case.config, table1_case.initial, duration=5.0, max_steps=20
     )
-    assert int(sol.result) == jf.RESULTS.max_steps_reached
+    assert int(sol.result) == jf.RESULTS.code("max_steps_reached")
     assert np.all(np.isfinite(np.asarray(sol.xi)))
     assert "max_steps" in jf.RESULTS.message(sol.result)
 

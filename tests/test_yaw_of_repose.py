@@ -23,7 +23,7 @@ def shot():
     sol = jf.simulate(
         case.model(), case.config, launch, duration=40.0, save_every=0.005, rtol=1e-8, atol=1e-8
     )
-    assert int(sol.result) == jf.RESULTS.successful
+    assert int(sol.result) == jf.RESULTS.code("successful")
     return case.config, sol, jf.repose_along_trajectory(case.config, sol)
 
 

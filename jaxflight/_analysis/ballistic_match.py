@@ -138,7 +138,7 @@ def ballistic_match(
         return sol
 
     first = fly(config)
-    if int(first.result) != RESULTS.successful:
+    if int(first.result) != RESULTS.code(RESULTS.successful):
         raise ValueError(
             f"shell I did not land ({RESULTS.name(int(first.result))}); raise `duration`."
         )

@@ -169,10 +169,12 @@ def resonance_map(
     )
     result = np.asarray(out.result)
     pbar_end = np.asarray(out.final_state)[:, 5]
-    outcome = _classify(pbar_end, pbar_ss, pbar_r, result == int(RESULTS.successful))
-    outcome = np.where(result == int(RESULTS.diverged), "diverged", outcome)
+    outcome = _classify(pbar_end, pbar_ss, pbar_r, result == RESULTS.code(RESULTS.successful))
+    outcome = np.where(result == RESULTS.code(RESULTS.diverged), "diverged", outcome)
     outcome = np.where(
-        (result != int(RESULTS.successful)) & (result != int(RESULTS.diverged)), "failed", outcome
+        (result != RESULTS.code(RESULTS.successful)) & (result != RESULTS.code(RESULTS.diverged)),
+        "failed",
+        outcome,
     )
     w1_rate = float(params.roll_rate_of(pbar_r))
     max_ratio = np.asarray(out.history_roll_rate).max(axis=1) / w1_rate

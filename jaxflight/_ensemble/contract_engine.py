@@ -30,7 +30,6 @@ equations `simulate` integrates: no second copy of the physics), `stop_events`,
   use this mode for smooth, slowly varying problems whose error ratio you check.
 """
 
-
 import diffrax
 import equinox as eqx
 import jax
@@ -334,11 +333,10 @@ def _run_impl(model, settings, level, params, y0):
 
     # Result codes through the model contract.
     def code(p, t, yy, k):
-        return jnp.select(
-            [k == _RUNNING, k == _NONFINITE],
-            [model.final_result(p, t, yy), jnp.asarray(RESULTS.nonfinite)],
-            model.stop_result(p, t, yy),
-        ).astype(jnp.int32)
+        result = RESULTS.where(
+            k == _RUNNING, model.final_result(p, t, yy), model.stop_result(p, t, yy)
+        )
+        return RESULTS.code(RESULTS.where(k == _NONFINITE, RESULTS.nonfinite, result))
 
     result = jax.vmap(code)(params, t_stop, y_stop, kind)
 
@@ -534,7 +532,7 @@ def _run_adaptive(model, settings, params, y0):
         return out
     # Samples that ran out of steps are rerun with a 4x budget, up to `_MAX_STEPS`.
     while max_steps < _MAX_STEPS:
-        idx = np.flatnonzero(np.asarray(out.result) == int(RESULTS.max_steps_reached))
+        idx = np.flatnonzero(np.asarray(out.result) == RESULTS.code(RESULTS.max_steps_reached))
         if idx.size == 0:
             break
         max_steps *= 4

@@ -408,8 +408,12 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     unstable = finite & ~diverged & _step_unstable(tableau, form.linear_modes(params, pbar), h)
     result = jnp.select(
         [~finite, diverged, unstable],
-        [RESULTS.nonfinite, RESULTS.diverged, RESULTS.solver_failed],
-        RESULTS.successful,
+        [
+            RESULTS.code(RESULTS.nonfinite),
+            RESULTS.code(RESULTS.diverged),
+            RESULTS.code(RESULTS.solver_failed),
+        ],
+        RESULTS.code(RESULTS.successful),
     ).astype(jnp.int32)
     k = form.rhs(zeros, y, args)
     carry0 = dict(
@@ -543,7 +547,11 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
             y=_where(keep, y_new, c["y"]),
             k=_where(keep, k_new, c["k"]),
             active=keep,
-            result=jnp.where(div, RESULTS.diverged, jnp.where(bad, RESULTS.nonfinite, c["result"])),
+            result=jnp.where(
+                div,
+                RESULTS.code(RESULTS.diverged),
+                jnp.where(bad, RESULTS.code(RESULTS.nonfinite), c["result"]),
+            ),
             s_stop=jnp.where(div, e["s_cross"], jnp.where(bad, s_new, c["s_stop"])),
             a2max=jnp.where(e["better"], e["a2"], c["a2max"]),
             s_max=jnp.where(e["better"], e["s_a2"], c["s_max"]),
@@ -578,7 +586,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     y = c["y"]
     result = c["result"]
     xi, pbar = form.observe(y, const)
-    s_end = jnp.where(result == RESULTS.successful, s1, c["s_stop"])
+    s_end = jnp.where(result == RESULTS.code(RESULTS.successful), s1, c["s_stop"])
     s_window = params.arclength_of(max(settings.duration - settings.lock_in_window, 0.0))
     out = dict(
         max_total_aoa=jnp.sqrt(c["a2max"]),
@@ -586,7 +594,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
         final_roll_rate=params.roll_rate_of(pbar, s_end) + zeros,
         final_xi=xi,
         final_state=form.model_state(y, const).T,
-        lock_in=(result == RESULTS.successful) & (c["s_out"] < s_window),
+        lock_in=(result == RESULTS.code(RESULTS.successful)) & (c["s_out"] < s_window),
         result=result,
         stop_time=params.time_of(s_end) + zeros,
         error_ratio=c["emax"],
@@ -702,10 +710,14 @@ def run_chunk(
         out = _run_traced(form, settings, 0, params, *state)
         if not settings.error_control:
             return out
-        integrated = (out.result == RESULTS.successful) | (out.result == RESULTS.diverged)
+        integrated = (out.result == RESULTS.code(RESULTS.successful)) | (
+            out.result == RESULTS.code(RESULTS.diverged)
+        )
         failed = (out.error_ratio > 1.0) & integrated
         return eqx.tree_at(
-            lambda o: o.result, out, jnp.where(failed, RESULTS.solver_failed, out.result)
+            lambda o: o.result,
+            out,
+            jnp.where(failed, RESULTS.code(RESULTS.solver_failed), out.result),
         )
     return _refined(form, settings, params, state, threads)
 
@@ -887,9 +899,11 @@ def _refined(form, settings, params, state, threads):
         levels[pending] = np.minimum(levels[pending] + jump, _MAX_LEVEL)
     # An integrated sample whose error estimate exceeds the tolerance at its finest step
     # is `solver_failed` (a non-finite one stays `nonfinite`).
-    integrated = np.isin(result.result, [int(RESULTS.successful), int(RESULTS.diverged)])
+    integrated = np.isin(
+        result.result, [RESULTS.code(RESULTS.successful), RESULTS.code(RESULTS.diverged)]
+    )
     failed = (result.error_ratio > 1.0) & integrated & settings.error_control
-    codes = np.where(failed, int(RESULTS.solver_failed), result.result).astype(np.int32)
+    codes = np.where(failed, RESULTS.code(RESULTS.solver_failed), result.result).astype(np.int32)
     result = eqx.tree_at(
         lambda o: (o.result, o.refinements), result, (codes, (levels - start).astype(np.int32))
     )

@@ -133,14 +133,14 @@ def error_report(ds) -> dict:
         return out
     ratio = np.asarray(ds["error_ratio"])
     result = np.asarray(ds["result"])
-    integrated = np.isin(result, [int(RESULTS.successful), int(RESULTS.diverged)])
+    integrated = np.isin(result, [RESULTS.code(RESULTS.successful), RESULTS.code(RESULTS.diverged)])
     qs = (0.5, 0.9, 0.99, 1.0)
     vals = np.quantile(ratio[integrated], qs) if integrated.any() else [float("nan")] * 4
     out["error_ratio_quantiles"] = {str(q): float(v) for q, v in zip(qs, vals)}
     out["samples_refined"] = int(np.sum(np.asarray(ds["refinements"]) > 0))
     out["samples_shorter_step"] = int(np.sum(np.asarray(ds["step_level"]) > 0))
     out["samples_over_tolerance"] = int(
-        np.sum((ratio > 1.0) & (result == int(RESULTS.solver_failed)))
+        np.sum((ratio > 1.0) & (result == RESULTS.code(RESULTS.solver_failed)))
     )
     return out
 

@@ -99,7 +99,7 @@ def probability(event, *, confidence: float = 0.95, method: str = "wilson") -> P
 
     **Arguments:**
 
-    - `event`: booleans, one per sample (e.g. `ds.result == RESULTS.diverged`).
+    - `event`: booleans, one per sample (e.g. `ds.result == RESULTS.code(RESULTS.diverged)`).
     - `confidence`: two-sided level (default 0.95).
     - `method`: `"wilson"` (default) or `"clopper-pearson"`.
     """
@@ -143,12 +143,21 @@ def summarize(
     """
     result = np.asarray(ds["result"].values)
     aoa = np.asarray(ds["max_total_aoa"].values)
-    ok = result == RESULTS.successful
-    failed = np.isin(result, (RESULTS.max_steps_reached, RESULTS.nonfinite, RESULTS.solver_failed))
+    ok = result == RESULTS.code(RESULTS.successful)
+    failed = np.isin(
+        result,
+        (
+            RESULTS.code(RESULTS.max_steps_reached),
+            RESULTS.code(RESULTS.nonfinite),
+            RESULTS.code(RESULTS.solver_failed),
+        ),
+    )
     return {
         "n_samples": int(result.size),
         "counts": RESULTS.counts(result),
-        "p_diverged": probability(result == RESULTS.diverged, confidence=confidence, method=method),
+        "p_diverged": probability(
+            result == RESULTS.code(RESULTS.diverged), confidence=confidence, method=method
+        ),
         "p_lock_in": probability(
             np.asarray(ds["lock_in"].values, bool), confidence=confidence, method=method
         ),
@@ -443,9 +452,10 @@ def statistic_gradient(
         settings=settings,
         model=model,
     )
+
     def raw(x):
         out = f.outputs(x)
-        return statistic(out), jnp.sum(out.result == RESULTS.solver_failed)
+        return statistic(out), jnp.sum(out.result == RESULTS.code(RESULTS.solver_failed))
 
     if mode == "reverse":
         both = jax.value_and_grad(raw, has_aux=True)

@@ -135,8 +135,15 @@ def trajectory_summary(
     import json
 
     result = np.asarray(ds["result"].values)
-    ok = result == RESULTS.successful
-    failed = np.isin(result, (RESULTS.max_steps_reached, RESULTS.nonfinite, RESULTS.solver_failed))
+    ok = result == RESULTS.code(RESULTS.successful)
+    failed = np.isin(
+        result,
+        (
+            RESULTS.code(RESULTS.max_steps_reached),
+            RESULTS.code(RESULTS.nonfinite),
+            RESULTS.code(RESULTS.solver_failed),
+        ),
+    )
     x = np.asarray(ds["range"].values, float)[ok]
     z = np.asarray(ds["drift"].values, float)[ok]
     nan = math.nan
@@ -152,7 +159,9 @@ def trajectory_summary(
     out = {
         "n_samples": int(result.size),
         "counts": RESULTS.counts(result),
-        "p_max_duration": probability(result == RESULTS.max_duration, confidence=confidence),
+        "p_max_duration": probability(
+            result == RESULTS.code(RESULTS.max_duration), confidence=confidence
+        ),
         "p_failed": probability(failed, confidence=confidence),
         "mean_point_of_impact": {"range": mx, "drift": mz},
         "range_std": sx,

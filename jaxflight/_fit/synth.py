@@ -167,7 +167,7 @@ def synthesize(
     ]
     sol = jax.tree.map(lambda *x: jnp.stack(x), *sols)
     codes = np.asarray(sol.result)
-    bad = np.flatnonzero(codes != RESULTS.successful)
+    bad = np.flatnonzero(codes != RESULTS.code(RESULTS.successful))
     if bad.size:
         raise ValueError(
             f"Synthetic flights {bad.tolist()} did not complete: "

@@ -267,7 +267,9 @@ def summary_dict(solution, summary_units: dict, *, stop_time: bool = False) -> d
     """JSON-able summary of one (unbatched) trajectory solution, as `jaxflight simulate`
     prints it: result, message, the model's summaries (`summary_units`), solver steps."""
     code = int(solution.result)
-    message = "reached the ground" if code == RESULTS.successful else RESULTS.message(code)
+    message = (
+        "reached the ground" if code == RESULTS.code(RESULTS.successful) else RESULTS.message(code)
+    )
     out = {"result": RESULTS.name(code), "message": message}
     out.update({k: float(getattr(solution, k)) for k in summary_units})
     if stop_time:

@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Complex, Float, PyTree
+from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int, PyTree
 
 from .._results import RESULTS
 
@@ -46,7 +46,9 @@ class RawSolution(eqx.Module):
     - `t_stop`, `y_stop`: independent variable and state where the integration ended: the
       final point, or the stop event (interpolated to the event when the event has a
       root finder, e.g. ground impact).
-    - `result`: [`jaxflight.RESULTS`][] code. `stats`: the solver's statistics.
+    - `result`: the integer code of the run's [`jaxflight.RESULTS`][] item (int32,
+      `RESULTS.code` of the model's `stop_result`/`final_result`). `stats`: the solver's
+      statistics.
     - `interpolation`: the diffrax `Solution` when the model asked for dense output
       (`dense_output = True`), else `None`; `interpolation.evaluate(t)` gives the state
       anywhere in `[t0, t_stop]`.
@@ -57,7 +59,7 @@ class RawSolution(eqx.Module):
     valid: Bool[Array, " n"]
     t_stop: Float[Array, ""]
     y_stop: Float[Array, " state"]
-    result: Array
+    result: Int[Array, ""]
     stats: dict
     interpolation: Any = None
 
@@ -89,9 +91,10 @@ class AbstractModel(eqx.Module):
     5. `vector_field(t, y, params)`: the equations, written once; shared by `simulate`,
        gradients and fits.
     6. `stop_events(params, aoa_limit)`: a `diffrax.Event` (or `None`) ending the run
-       early; `stop_result(params, t_stop, y_stop)`: the [`jaxflight.RESULTS`][] code of
-       a run that ended on that event; `final_result(params, t_stop, y_stop)`: the code
-       of a run that reached `duration` (default `successful`).
+       early; `stop_result(params, t_stop, y_stop)`: the [`jaxflight.RESULTS`][] item of
+       a run that ended on that event (traced: combine items with `RESULTS.where`);
+       `final_result(params, t_stop, y_stop)`: the item of a run that reached `duration`
+       (default `RESULTS.successful`). `simulate` and the engines store its integer code.
     7. `solution(params, raw)`: the model's solution from a [`RawSolution`][]: its own
        fields plus the common ones (`time`, `result`, `stop_time`, `stop_state`).
 
@@ -155,14 +158,15 @@ class AbstractModel(eqx.Module):
     @abc.abstractmethod
     def stop_result(
         self, params: PyTree, t_stop: Float[Array, ""], y_stop: Float[Array, " state"]
-    ) -> Array:
-        """The result code of a run that ended on a stop event."""
+    ) -> RESULTS:
+        """The [`jaxflight.RESULTS`][] item of a run that ended on a stop event."""
 
     def final_result(
         self, params: PyTree, t_stop: Float[Array, ""], y_stop: Float[Array, " state"]
-    ) -> Array:
-        """The result code of a run that reached the final time (default `successful`)."""
-        return jnp.asarray(RESULTS.successful)
+    ) -> RESULTS:
+        """The [`jaxflight.RESULTS`][] item of a run that reached the final time (default
+        `successful`)."""
+        return RESULTS.successful
 
     @abc.abstractmethod
     def solution(self, params: PyTree, raw: RawSolution) -> eqx.Module:

@@ -196,7 +196,7 @@ class MurphyCubic(AbstractModel):
         return diffrax.Event(cond_fn)
 
     def stop_result(self, params, t_stop, y_stop):
-        return jnp.where(jnp.all(jnp.isfinite(y_stop)), RESULTS.diverged, RESULTS.nonfinite)
+        return RESULTS.where(jnp.all(jnp.isfinite(y_stop)), RESULTS.diverged, RESULTS.nonfinite)
 
     def solution(self, params, raw: RawSolution) -> MurphySolution:
         y = raw.y

@@ -249,10 +249,10 @@ class PointMass(AbstractModel):
         return ground_impact_event()
 
     def stop_result(self, params, t_stop, y_stop):
-        return jnp.where(jnp.all(jnp.isfinite(y_stop)), RESULTS.successful, RESULTS.nonfinite)
+        return RESULTS.where(jnp.all(jnp.isfinite(y_stop)), RESULTS.successful, RESULTS.nonfinite)
 
     def final_result(self, params, t_stop, y_stop):
-        return jnp.asarray(RESULTS.max_duration)
+        return RESULTS.max_duration
 
     def solution(self, params: PointMassParameters, raw: RawSolution) -> TrajectorySolution:
         pos, vel = raw.y[:, :3], raw.y[:, 3:]

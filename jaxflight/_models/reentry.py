@@ -309,7 +309,7 @@ class ReentrySolution(eqx.Module):
         cand_t = np.append(t[valid], stop)
         i = int(np.argmax(cand_aoa))
         last = int(np.flatnonzero(valid)[-1]) if valid.any() else 0
-        landed = code == RESULTS.successful and abs(float(ys[1])) <= 1e-3
+        landed = code == RESULTS.code(RESULTS.successful) and abs(float(ys[1])) <= 1e-3
         return {
             "result": RESULTS.name(code),
             "message": "reached the ground" if landed else RESULTS.message(code),
@@ -428,8 +428,8 @@ class Reentry(AbstractModel):
 
     def stop_result(self, params, t_stop, y_stop):
         landed = jnp.abs(y_stop[1]) <= 1e-6 * (1.0 + params.altitude)
-        code = jnp.where(landed, RESULTS.successful, RESULTS.diverged)
-        return jnp.where(jnp.all(jnp.isfinite(y_stop)), code, RESULTS.nonfinite)
+        result = RESULTS.where(landed, RESULTS.successful, RESULTS.diverged)
+        return RESULTS.where(jnp.all(jnp.isfinite(y_stop)), result, RESULTS.nonfinite)
 
     def solution(self, params: ReentryParameters, raw: RawSolution) -> ReentrySolution:
         y = raw.y

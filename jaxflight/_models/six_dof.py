@@ -650,12 +650,11 @@ class SixDof(AbstractModel):
         sin2 = jnp.sum(vx * vx) / jnp.sum(v * v)
         height = y_stop[1] if params.ground is None else y_stop[1] - params.ground
         landed = jnp.abs(height) <= 1e-6 * (1.0 + jnp.abs(y_stop[0]))
-        code = jnp.where(landed, RESULTS.successful, RESULTS.diverged)
-        code = jnp.where(jnp.isfinite(sin2), code, RESULTS.diverged)
-        return jnp.where(jnp.all(jnp.isfinite(y_stop)), code, RESULTS.nonfinite)
+        result = RESULTS.where(landed & jnp.isfinite(sin2), RESULTS.successful, RESULTS.diverged)
+        return RESULTS.where(jnp.all(jnp.isfinite(y_stop)), result, RESULTS.nonfinite)
 
     def final_result(self, params, t_stop, y_stop):
-        return jnp.asarray(RESULTS.max_duration)
+        return RESULTS.max_duration
 
     def solution(self, params: SixDofParameters, raw: RawSolution) -> SixDofSolution:
         pos, vel, axis, h = raw.y[:, :3], raw.y[:, 3:6], raw.y[:, 6:9], raw.y[:, 9:12]

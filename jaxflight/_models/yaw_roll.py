@@ -126,7 +126,7 @@ class AbstractYawRollModel(AbstractModel):
 
     def stop_result(self, params: NondimensionalParameters, t_stop, y_stop):
         final_aoa = self.total_aoa(t_stop, y_stop, params)
-        return jnp.where(jnp.isfinite(final_aoa), RESULTS.diverged, RESULTS.nonfinite)
+        return RESULTS.where(jnp.isfinite(final_aoa), RESULTS.diverged, RESULTS.nonfinite)
 
     def solution(self, params: NondimensionalParameters, raw: RawSolution) -> FlightSolution:
         s_out = raw.t
