@@ -191,10 +191,6 @@ def _check_foreign_files(run_dir: Path, job: EnsembleJob) -> None:
             )
 
 
-class RunReport(dict):
-    """Bookkeeping of a run (a dict): chunks computed and skipped, wall times per chunk."""
-
-
 def run_ensemble(
     case: Case,
     *,

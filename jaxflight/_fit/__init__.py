@@ -1,4 +1,4 @@
-"""Coefficient identification from range or flight data (issue 5).
+"""Coefficient identification from range or flight data.
 
 Public names are re-exported from `jaxflight/__init__.py`; the CLI subcommands live in
 `fit_cli` and `synth_cli` (`add_parser(subparsers)`, `run(args) -> int`).
