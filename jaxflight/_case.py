@@ -30,7 +30,6 @@ from ._aerodynamics import (
 from ._atmosphere import ISA1976, ExponentialAtmosphere
 from ._flight import FlightCondition
 from ._initial import (
-    AbstractInitialState,
     DirectInitialState,
     ModalInitialState,
     roll_rate_from_twist,
@@ -145,14 +144,16 @@ class RunSettings:
 class Case:
     """A parsed case: the physical configuration, initial state and run settings.
 
-    - `config`: [`jaxflight.Configuration`][] (or, for a `[launch]` case,
-      [`jaxflight.PointMassConfiguration`][]); `initial`: the model's initial state;
+    - `config`: the model's configuration (what its `parameters` consumes): a
+      [`jaxflight.Configuration`][] for the yaw–roll family, a
+      [`jaxflight.PointMassConfiguration`][] for a `[launch]` case, …; `initial`: the
+      model's initial state (its `initial_state_type`);
       `run`: [`RunSettings`]; `dispersion`: the raw `[dispersion]` table (used by
       ensembles); `source`: where it came from; `data`: the parsed TOML.
     """
 
-    config: Configuration | PointMassConfiguration
-    initial: AbstractInitialState | LaunchState
+    config: eqx.Module
+    initial: eqx.Module
     run: RunSettings
     dispersion: dict
     source: str

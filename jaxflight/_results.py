@@ -4,7 +4,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Int
+from jaxtyping import Array, ArrayLike, Int, Shaped
 
 
 class _ResultsMeta(type(eqx.Enumeration)):
@@ -39,7 +39,7 @@ class _ResultsMeta(type(eqx.Enumeration)):
             )
         return item._value
 
-    def item(cls, code: Int[ArrayLike, "*batch"]) -> "RESULTS":
+    def item(cls, code: Shaped[ArrayLike, "*batch"]) -> "RESULTS":
         """The item(s) of integer code(s): the inverse of [`code`][jaxflight.RESULTS]."""
         if isinstance(code, cls):
             return code

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import stats
@@ -465,7 +466,7 @@ def _solution(valid, aoa, roll_rate, p_over_omega1, result, stop_time):
     n = len(valid)
     t = np.linspace(0.0, 1.0, n)
     xi = np.asarray(aoa, dtype=complex)
-    return jf.FlightSolution(
+    fields = dict(
         time=t,
         arclength=t * 100,
         xi=xi,
@@ -484,6 +485,8 @@ def _solution(valid, aoa, roll_rate, p_over_omega1, result, stop_time):
         stop_roll_angle=np.zeros(()),
         stop_roll_rate=np.asarray(roll_rate, float)[-1],
     )
+    as_jax = {k: v if k == "stats" else jnp.asarray(v) for k, v in fields.items()}
+    return jf.FlightSolution(**as_jax)
 
 
 def test_summary_reports_stop_state_and_no_nan():

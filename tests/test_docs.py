@@ -46,7 +46,8 @@ def test_every_public_name_has_an_api_entry():
     entries = set()
     for page in (ROOT / "docs" / "api").glob("*.md"):
         entries |= set(re.findall(r"^::: jaxflight\.(\w+)$", page.read_text(), flags=re.M))
-    public = {n for n in dir(jf) if not n.startswith("_") and n != "cases"}
+    # (`jaxtyping`: the module the test run's jaxtyping import hook adds to each module.)
+    public = {n for n in dir(jf) if not n.startswith("_") and n not in ("cases", "jaxtyping")}
     assert public - entries == set(), "add these to a docs/api/*.md page"
     assert entries - public == set(), "these API entries are not public names"
     nav = (ROOT / "mkdocs.yml").read_text()

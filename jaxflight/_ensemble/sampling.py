@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Integer
 
 from .dispersion import Dispersion
 
@@ -33,7 +33,7 @@ def _name_id(name: str) -> np.uint32:
     return np.uint32(zlib.crc32(name.encode()))
 
 
-def sample_keys(seed, indices: Int[Array, " n"]):
+def sample_keys(seed, indices: Integer[ArrayLike, " n"]):
     """Per-sample PRNG keys `fold_in(key(seed), index)` (traceable in `indices`)."""
     base = jax.random.key(jnp.asarray(seed, dtype=jnp.uint32))
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(indices, jnp.uint32))

@@ -22,6 +22,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Complex, Float, Int
 
 from .._checks import check_finite, is_concrete
+from .._custom_types import ComplexScalarLike, RealScalarLike
 from .._results import RESULTS
 from .base import AbstractModel, RawSolution
 
@@ -43,24 +44,24 @@ class MurphyCoefficients(eqx.Module):
       and reported times there read in calibers.
     """
 
-    M0: Float[Array, ""]
-    H0: Float[Array, ""]
-    M100: Float[Array, ""] = 0.0
-    M010: Float[Array, ""] = 0.0
-    M001: Float[Array, ""] = 0.0
-    H100: Float[Array, ""] = 0.0
-    H010: Float[Array, ""] = 0.0
-    H001: Float[Array, ""] = 0.0
-    P: Float[Array, ""] = 0.0
-    T: Float[Array, ""] = 0.0
-    calibers_per_second: Float[Array, ""] = 1.0
+    M0: RealScalarLike
+    H0: RealScalarLike
+    M100: RealScalarLike = 0.0
+    M010: RealScalarLike = 0.0
+    M001: RealScalarLike = 0.0
+    H100: RealScalarLike = 0.0
+    H010: RealScalarLike = 0.0
+    H001: RealScalarLike = 0.0
+    P: RealScalarLike = 0.0
+    T: RealScalarLike = 0.0
+    calibers_per_second: RealScalarLike = 1.0
 
 
 class MurphyInitialState(eqx.Module):
     """Initial ξ (rad) and ξ' = dξ/ds (rad per caliber) of the `murphy_cubic` model."""
 
-    xi: Complex[Array, ""]
-    xi_prime: Complex[Array, ""]
+    xi: ComplexScalarLike
+    xi_prime: ComplexScalarLike
 
 
 class MurphySolution(eqx.Module):

@@ -193,7 +193,7 @@ class SixDofConfiguration(eqx.Module):
     aero: SixDofAerodynamics = SixDofAerodynamics()
     atmosphere: AbstractAtmosphere = ISA1976()
     altitude: Float[ArrayLike, ""] = 0.0
-    wind: Float[ArrayLike, " 3"] | WindProfile = (0.0, 0.0, 0.0)
+    wind: Float[ArrayLike, " 3"] | tuple[float, float, float] | WindProfile = (0.0, 0.0, 0.0)
     gravity: Float[ArrayLike, ""] = STANDARD_GRAVITY
     gravity_model: str = eqx.field(static=True, default="constant")
     coriolis: Coriolis | None = None
