@@ -22,10 +22,14 @@ def roll_rate_from_twist(
 
 
 class AbstractInitialState(eqx.Module):
-    """An initial state; `resolve` turns it into `(ξ, ξ', φ, p̄)` in Murphy variables."""
+    """An initial state; `resolve` turns it into `(ξ, ξ', φ, p̄)` in Murphy variables.
 
-    roll_angle: eqx.AbstractVar[Float[ArrayLike, ""]]
-    roll_rate: eqx.AbstractVar[Float[ArrayLike, ""]]
+    Fields are scalars for one run, or arrays of a batch of runs (the ensemble engine's
+    samples); `resolve` broadcasts them.
+    """
+
+    roll_angle: eqx.AbstractVar[Float[ArrayLike, "..."]]
+    roll_rate: eqx.AbstractVar[Float[ArrayLike, "..."]]
 
     @abc.abstractmethod
     def resolve(self, params: NondimensionalParameters):
@@ -44,8 +48,8 @@ class DirectInitialState(AbstractInitialState):
 
     xi: complex | ArrayLike
     xi_rate: complex | ArrayLike
-    roll_angle: Float[ArrayLike, ""] = 0.0
-    roll_rate: Float[ArrayLike, ""] = 0.0
+    roll_angle: Float[ArrayLike, "..."] = 0.0
+    roll_rate: Float[ArrayLike, "..."] = 0.0
 
     def __check_init__(self):
         fix = "Initial states must be finite numbers."
@@ -72,12 +76,12 @@ class ModalInitialState(AbstractInitialState):
     - `roll_angle`: φ₀, rad. `roll_rate`: p₀, rad/s.
     """
 
-    k1: Float[ArrayLike, ""] = 0.0
-    k2: Float[ArrayLike, ""] = 0.0
-    theta1: Float[ArrayLike, ""] = 0.0
-    theta2: Float[ArrayLike, ""] = 0.0
-    roll_angle: Float[ArrayLike, ""] = 0.0
-    roll_rate: Float[ArrayLike, ""] = 0.0
+    k1: Float[ArrayLike, "..."] = 0.0
+    k2: Float[ArrayLike, "..."] = 0.0
+    theta1: Float[ArrayLike, "..."] = 0.0
+    theta2: Float[ArrayLike, "..."] = 0.0
+    roll_angle: Float[ArrayLike, "..."] = 0.0
+    roll_rate: Float[ArrayLike, "..."] = 0.0
 
     def __check_init__(self):
         fix = "Initial states must be finite numbers."

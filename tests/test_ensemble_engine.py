@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jaxtyping import TypeCheckError
 
 import jaxflight as jf
 from jaxflight._ensemble import engine
@@ -454,7 +455,9 @@ def test_settings_validation(kwargs, match):
 def test_bad_shapes_raise(table1_case):
     params = table1_case.config.nondimensional()
     settings = engine.EnsembleSettings(duration=1.0)
-    with pytest.raises(ValueError, match="pbar0"):
+    # ValueError from run_chunk; under the test suite's runtime jaxtyping checks the
+    # annotation (all arguments of one length N) refuses it first, naming it too.
+    with pytest.raises((ValueError, TypeCheckError), match="pbar0"):
         engine.run_chunk(
             jf.CoupledYawRoll(),
             params,
