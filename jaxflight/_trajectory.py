@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -337,7 +338,9 @@ class FiringTable(eqx.Module):
         return path
 
 
-def firing_table(case, elevations: Float[ArrayLike, " n"], **settings: Any) -> FiringTable:
+def firing_table(
+    case, elevations: Float[ArrayLike, " n"] | Sequence[float], **settings: Any
+) -> FiringTable:
     """Impact data of a `[launch]` case fired at each of `elevations`, in one batched run.
 
     **Arguments:**

@@ -86,7 +86,7 @@ def synthesize(
     duration: float = 3.0,
     stations: int | None = None,
     spacing: float | None = None,
-    noise: Mapping[str, float] | None = None,
+    noise: Mapping[str, float | int] | None = None,
     channels: Sequence[str] = ("alpha", "beta", "roll_angle"),
     seed: int = 0,
     noise_seed: int | None = None,
