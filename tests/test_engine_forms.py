@@ -143,7 +143,7 @@ def test_held_leaves_give_the_integrated_results(params, monkeypatch):
     assert model.engine_form(p).frozen_leaves() == (2, 4)
     monkeypatch.setattr(YawRollForm, "frozen_leaves", lambda self: ())
     integrated = engine.run_chunk(model, p, *init, settings, threads=1)
-    assert int(held.result[-1]) == int(jf.RESULTS.nonfinite)
+    assert int(held.result[-1]) == int(jf.RESULTS.code("nonfinite"))
     assert jnp.isnan(held.final_roll_rate[-1])
     for name in (
         "max_total_aoa",

@@ -59,7 +59,7 @@ def _plausibility(fn):
 def test_cut_table_warns_once_naming_coefficient_range_and_held_value():
     case = parse_case(CUT, source="<cut>")
     sol, messages = _plausibility(case.simulate)
-    assert int(sol.result) == jf.RESULTS.successful  # landed, below Mach 1.1 at the end
+    assert int(sol.result) == jf.RESULTS.code("successful")  # landed, below Mach 1.1 at the end
     (msg,) = messages  # once, for the one coefficient
     assert msg.startswith("[aero] CD: the Mach number along the path reached ")
     # The range reached, from the raw inputs: the muzzle Mach is the highest.

@@ -37,7 +37,7 @@ NUISANCE_UNITS: tuple[str, ...] = tuple(
 )
 #: Result codes of a usable prediction: the run reached the last observation (a
 #: trajectory that has not landed by then ends with `max_duration`).
-_OK_RESULTS = (int(RESULTS.successful), int(RESULTS.max_duration))
+_OK_RESULTS = (int(RESULTS.code(RESULTS.successful)), int(RESULTS.code(RESULTS.max_duration)))
 
 
 def expand_free(free: Sequence[str]) -> tuple[str, ...]:

@@ -86,7 +86,7 @@ def synthesize(
     duration: float = 3.0,
     stations: int | None = None,
     spacing: float | None = None,
-    noise: Mapping[str, float] | None = None,
+    noise: Mapping[str, float | int] | None = None,
     channels: Sequence[str] = ("alpha", "beta", "roll_angle"),
     seed: int = 0,
     noise_seed: int | None = None,
@@ -173,7 +173,7 @@ def synthesize(
     ]
     sol = jax.tree.map(lambda *x: jnp.stack(x), *sols)
     codes = np.asarray(sol.result)
-    bad = np.flatnonzero(codes != RESULTS.successful)
+    bad = np.flatnonzero(codes != RESULTS.code(RESULTS.successful))
     if bad.size:
         raise ValueError(
             f"Synthetic flights {bad.tolist()} did not complete: "
