@@ -171,7 +171,11 @@ def simulate(
     t_save = jnp.minimum(model.to_independent(params, ts), t1)
     solver = diffrax.Tsit5() if solver is None else solver
     if step_size is None:
-        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+        # Tolerances as arrays: a new rtol/atol reuses the compiled solve.
+        real = jnp.result_type(float)
+        controller = diffrax.PIDController(
+            rtol=jnp.asarray(rtol, dtype=real), atol=jnp.asarray(atol, dtype=real)
+        )
         dt0 = None
     else:
         check_positive("step_size", step_size, unit="s")
