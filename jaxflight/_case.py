@@ -28,6 +28,7 @@ from ._aerodynamics import (
     convert_rate_derivatives,
 )
 from ._atmosphere import ISA1976, ExponentialAtmosphere
+from ._checks import is_concrete
 from ._flight import FlightCondition
 from ._initial import (
     AbstractInitialState,
@@ -38,6 +39,7 @@ from ._initial import (
 from ._models import MODELS, AbstractModel, LaunchState, PointMassConfiguration
 from ._models.six_dof import SixDofAerodynamics, SixDofConfiguration, SixDofLaunch
 from ._parameters import Configuration
+from ._plausibility import path_extremes, warn_plausibility
 from ._simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, simulate
 from ._vehicle import Vehicle
 
@@ -176,8 +178,11 @@ class Case:
         state. This is the builder that in-process ensembles and gradients use (no TOML
         text in between). Trajectory (`[launch]`) cases take the keys of
         [`launch_keys`][] instead (muzzle velocity, elevation, azimuth, wind components,
-        mass properties, coefficients and coefficient factors).
+        mass properties, coefficients and coefficient factors); `reentry` (`[entry]`)
+        cases those of `entry_keys`.
         """
+        if "entry" in self.data:
+            return _entry_replaced(self, dict(values))
         if not isinstance(self.config, Configuration):
             return _launch_replaced(self, dict(values))
         v = dict(values)
@@ -238,7 +243,10 @@ class Case:
         return MODELS[self.run.model]()
 
     def simulate(self, **overrides):
-        """Run [`jaxflight.simulate`][] with this case's settings (keywords override)."""
+        """Run [`jaxflight.simulate`][] with this case's settings (keywords override).
+
+        A trajectory whose path left a coefficient table's Mach or angle-of-attack range,
+        or the atmosphere's altitudes, warns ([`jaxflight.PlausibilityWarning`][])."""
         kwargs = dict(
             duration=self.run.duration,
             save_every=self.run.save_interval,
@@ -250,7 +258,11 @@ class Case:
         )
         kwargs.update(overrides)
         model = kwargs.pop("model", None) or self.model()
-        return simulate(model, self.config, self.initial, **kwargs)
+        sol = simulate(model, self.config, self.initial, **kwargs)
+        if is_concrete(sol):
+            # Trajectories: warn where the path left a table's or the atmosphere's range.
+            warn_plausibility(self, path_extremes(model.parameters(self.config), sol))
+        return sol
 
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -809,7 +821,8 @@ def launch_keys(model: str) -> tuple[str, ...]:
     )
 
 
-def _scaled(c, factor):
+def scaled_coefficient(c, factor):
+    """Coefficient `c` (a number or a table, whose values are scaled) times `factor`."""
     if isinstance(c, AbstractCoefficient):
         return eqx.tree_at(lambda t: t.values, c, c.values * factor)
     return c * factor
@@ -856,7 +869,7 @@ def _launch_replaced(case: "Case", v: dict) -> tuple:
     def coefficient(name, nominal):
         c = v.get(name, nominal)
         if name + FACTOR_SUFFIX in v:
-            c = _scaled(c, v[name + FACTOR_SUFFIX])
+            c = scaled_coefficient(c, v[name + FACTOR_SUFFIX])
         return c
 
     aero_keys = [k for k in v if k.removesuffix(FACTOR_SUFFIX) in _TRAJECTORY_AERO.get(model, ())]
@@ -1068,11 +1081,14 @@ def _reentry_case(data: dict, source: str) -> Case:
     )
 
     for table in data:
-        if table not in ("vehicle", "entry", "aero", "initial", "run"):
+        if table not in ("vehicle", "entry", "aero", "initial", "run", "dispersion"):
             raise CaseError(
                 f'{source}: table [{table}] is not used by model "reentry" (tables: '
-                "[vehicle], [entry], [aero], [initial], [run])."
+                "[vehicle], [entry], [aero], [initial], [run], [dispersion])."
             )
+    dispersion = data.get("dispersion", {})
+    if not isinstance(dispersion, dict):
+        raise CaseError(f"{source}: [dispersion] must be a table.")
     for table in ("vehicle", "entry", "aero"):
         if table not in data:
             raise CaseError(f'{source}: model "reentry" needs a [{table}] table.')
@@ -1129,7 +1145,58 @@ def _reentry_case(data: dict, source: str) -> Case:
         xi_rate=_complex("initial", "xi_rate", init_t.get("xi_rate", [0.0, 0.0])),
     )
     config = ReentryConfiguration(vehicle=vehicle, aero=aero, entry=entry, cg_offset=cg)
-    return Case(config=config, initial=initial, run=run, dispersion={}, source=source, data=data)
+    return Case(
+        config=config, initial=initial, run=run, dispersion=dispersion, source=source, data=data
+    )
+
+
+#: Scalar `[aero]` coefficients of a `reentry` case (replaceable and dispersible).
+_REENTRY_COEFFICIENTS = _REENTRY_AERO_KEYS[:7]
+
+
+def entry_keys() -> tuple[str, ...]:
+    """The keys [`Case.replaced`][] accepts for a `reentry` (`[entry]`) case: the
+    `[vehicle]` keys with `cg_offset` (m), the `[entry]` keys (speed m/s, altitude m,
+    path_angle rad, scale_height m, sea_level_density kg/m³), the scalar `[aero]`
+    coefficients (per rad; rate derivatives in the case's `rate_normalization`) and the
+    `[initial]` `roll_rate` (rad/s) and `roll_angle` (rad)."""
+    return (
+        (*_VEHICLE_KEYS, "cg_offset") + _ENTRY_KEYS + _REENTRY_COEFFICIENTS
+        + ("roll_rate", "roll_angle")
+    )  # fmt: skip
+
+
+def _entry_replaced(case: "Case", v: dict) -> tuple:
+    """`Case.replaced` of a `reentry` case (traceable in the values): the configuration
+    and initial state copied with only the named fields replaced."""
+    allowed = entry_keys()
+    unknown = [k for k in v if k not in allowed]
+    if unknown:
+        raise ValueError(
+            f"{case.source}: cannot replace {', '.join(map(repr, unknown))} in a reentry case; "
+            f"replaceable keys: {', '.join(allowed)}."
+        )
+    cfg, init = case.config, case.initial
+    changes: dict[str, Any] = {}
+    vehicle_keys = [k for k in _VEHICLE_KEYS if k in v]
+    if vehicle_keys:
+        changes["vehicle"] = dataclasses.replace(cfg.vehicle, **{k: v[k] for k in vehicle_keys})
+    if "cg_offset" in v:
+        changes["cg_offset"] = v["cg_offset"]
+    entry = {k: v[k] for k in _ENTRY_KEYS if k in v}
+    if entry:
+        changes["entry"] = dataclasses.replace(cfg.entry, **entry)
+    pd2v = case.data.get("aero", {}).get("rate_normalization", "pd/V") == "pd/2V"
+    aero = {
+        k: v[k] / 2 if (pd2v and k in ("Cmq", "Clp", "Cmpa")) else v[k]
+        for k in _REENTRY_COEFFICIENTS
+        if k in v
+    }
+    if aero:
+        changes["aero"] = dataclasses.replace(cfg.aero, **aero)
+    config = dataclasses.replace(cfg, **changes) if changes else cfg
+    initial = {k: v[k] for k in ("roll_rate", "roll_angle") if k in v}
+    return config, dataclasses.replace(init, **initial) if initial else init
 
 
 def read_case_text(path: str | Path) -> str:

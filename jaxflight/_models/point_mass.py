@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from .._aerodynamics import AbstractCoefficient, Coefficient
+from .._aerodynamics import AbstractCoefficient, Coefficient, as_real as _float, coefficient_at
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
 from .._results import RESULTS
@@ -35,13 +35,9 @@ from ._trajectory_env import (
     impact,
     summary_dict,
 )
-from .base import AbstractModel, RawSolution
+from .base import AbstractModel, Quantity, RawSolution
 
 _apex = apex_height
-
-
-def _float(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 class PointMassConfiguration(eqx.Module):
@@ -104,9 +100,7 @@ class PointMassParameters(eqx.Module):
 
     def drag_coefficient(self, mach: Float[Array, ""]) -> Float[Array, ""]:
         """C_D at Mach number `mach`."""
-        if isinstance(self.drag, AbstractCoefficient):
-            return self.drag(mach)
-        return _float(self.drag)
+        return coefficient_at(self.drag, mach)
 
 
 class LaunchState(eqx.Module):
@@ -215,6 +209,19 @@ class PointMass(AbstractModel):
         "impact_speed": "m/s",
         "impact_angle": "rad",
     }
+    #: What a tracking radar measures: the position in the trajectory frame and the speed.
+    observable_channels: ClassVar[dict[str, Quantity]] = {
+        "x": Quantity("m", "downrange position x (trajectory frame, origin at the muzzle)"),
+        "y": Quantity("m", "height y above the muzzle"),
+        "z": Quantity("m", "cross-range position z (to the right)"),
+        "speed": Quantity("m/s", "ground-relative speed |v|"),
+    }
+    #: The launch state; `guess_nuisance` starts it from the early track.
+    nuisance_parameters: ClassVar[dict[str, Quantity]] = {
+        "muzzle_velocity": Quantity("m/s", "muzzle velocity V₀"),
+        "elevation": Quantity("rad", "quadrant elevation θ₀"),
+    }
+    fit_time_origin: ClassVar[str] = "launch"
 
     def parameters(self, config: PointMassConfiguration) -> PointMassParameters:
         if not isinstance(config, PointMassConfiguration):
@@ -280,3 +287,55 @@ class PointMass(AbstractModel):
 
     def summaries(self, solution: TrajectorySolution) -> dict[str, Array]:
         return {k: getattr(solution, k) for k in self.summary_units}
+
+    # --- fitting: radar tracks ----------------------------------------------------------
+    def channel_values(self, solution: TrajectorySolution) -> Float[Array, "4 n"]:
+        """`(x, y, z, |v|)` (m, m, m, m/s) at the save times."""
+        speed = jnp.sqrt(jnp.sum(solution.velocity**2, axis=-1))
+        return jnp.concatenate([solution.position.T, speed[None]])
+
+    def initial_from_nuisance(self, nuisance, initial: LaunchState) -> LaunchState:
+        """The launch state with `(V₀, θ₀)` from `nuisance`, the azimuth from `initial`."""
+        return LaunchState(
+            muzzle_velocity=nuisance[0], elevation=nuisance[1], azimuth=initial.azimuth
+        )
+
+    def nuisance_from_initial(self, config, initial: LaunchState):
+        return jnp.stack([_float(initial.muzzle_velocity), _float(initial.elevation)])
+
+    def guess_nuisance(self, config, initial: LaunchState, time, values):
+        """`(V₀, θ₀)` from the early radar track: the velocity at t = 0 of quadratic fits
+        of x, y (and z) over the first 2 s (at least 3 stations), or V₀ from the observed
+        speed; the case's launch state for what the data do not give."""
+        guess = np.array(self.nuisance_from_initial(config, initial), dtype=float)
+        t = np.asarray(time, dtype=float)
+        n = max(3, int(np.searchsorted(t, t[0] + 2.0, side="right")))
+
+        def rate_at_zero(y):
+            ok = np.isfinite(y[:n])
+            if np.sum(ok) < 3:
+                return None
+            return np.polynomial.polynomial.polyfit(t[:n][ok], y[:n][ok], 2)[1]
+
+        vel = [rate_at_zero(values[c]) if c in values else None for c in ("x", "y", "z")]
+        if vel[0] is not None and vel[1] is not None:
+            horizontal = np.hypot(vel[0], 0.0 if vel[2] is None else vel[2])
+            guess = np.array([np.hypot(horizontal, vel[1]), np.arctan2(vel[1], horizontal)])
+        elif "speed" in values:
+            ok = np.isfinite(values["speed"][:n])
+            if np.sum(ok) >= 3:
+                c = np.polynomial.polynomial.polyfit(t[:n][ok], values["speed"][:n][ok], 2)
+                guess[0] = c[0]
+        return guess
+
+    def fit_coefficient(self, config: PointMassConfiguration, name: str):
+        if name != "CD":
+            raise ValueError(
+                f"Model 'point_mass' has no coefficient {name!r}: its only coefficient is the "
+                "drag coefficient `CD` (fit `CD` as a number, or `CD_factor` to scale a table)."
+            )
+        return config.drag
+
+    def with_fit_coefficients(self, config: PointMassConfiguration, changes):
+        # `tree_at`, not a re-construction: the checks of `__init__` need concrete values.
+        return eqx.tree_at(lambda c: c.drag, config, changes["CD"])
