@@ -131,4 +131,6 @@ def test_coefficient_registry_drives_keys_docs_and_fields():
     assert set(jf.RATE_DERIVATIVES) == {"Cmq", "Cmad", "Cmpa", "Clp"}
     fields = set(jf.Aerodynamics.__dataclass_fields__) - {"trim"}
     assert fields == set(jf.COEFFICIENTS)
-    assert set(jf.FREE_NAMES) == set(jf.COEFFICIENTS) | {"trim"}
+    # `--free` names: each coefficient, the trim, and each coefficient's `<key>_factor`.
+    factors = {f"{n}_factor" for n in jf.COEFFICIENTS}
+    assert set(jf.FREE_NAMES) == set(jf.COEFFICIENTS) | {"trim"} | factors
