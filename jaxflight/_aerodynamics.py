@@ -1,6 +1,7 @@
 """Aerodynamic coefficients of the cruciform Maple–Synge yaw–roll model."""
 
 import abc
+from collections.abc import Sequence
 from typing import ClassVar, NamedTuple, TypeAlias
 
 import equinox as eqx
@@ -179,8 +180,9 @@ def coefficient_table() -> str:
     return "\n".join(rows)
 
 
-def as_real(x: ArrayLike) -> Array:
-    """`x` as a JAX array of the default floating dtype (float64 when x64 is on)."""
+def as_real(x: ArrayLike | Sequence[ArrayLike]) -> Array:
+    """`x` (a number, an array or a sequence of numbers, e.g. a case's wind vector) as a
+    JAX array of the default floating dtype (float64 when x64 is on)."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
