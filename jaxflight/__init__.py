@@ -8,6 +8,7 @@ with `jax.config.update("jax_enable_x64", True)` (the CLI and the tests do).
 # The public names live in `_api` (explicit `from ._x import f as f` re-exports) and are
 # loaded on first access (PEP 562), so that the command line starts without importing JAX.
 import importlib as _importlib
+import types as _types
 import typing as _typing
 
 from ._version import __version__ as __version__
@@ -16,7 +17,7 @@ if _typing.TYPE_CHECKING:
     from ._api import *  # noqa: F403
 
 
-def _load_api():
+def _load_api() -> _types.ModuleType:
     # import_module, not `from . import _api`: the latter calls this module's __getattr__.
     return _importlib.import_module(f"{__name__}._api")
 
@@ -25,7 +26,7 @@ def _public_names() -> list[str]:
     return [n for n in vars(_load_api()) if not n.startswith("_")]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> _typing.Any:
     if name == "__all__":
         return _public_names()
     if name.startswith("__"):

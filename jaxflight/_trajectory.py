@@ -19,7 +19,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import diffrax
 import equinox as eqx
@@ -28,9 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from ._case import Case
 from ._files import atomic_output, check_output_path
 from ._plausibility import path_extremes, warn_plausibility
 from ._results import RESULTS
+
+if TYPE_CHECKING:  # annotations only; beartype imports matplotlib by its full name
+    import matplotlib.figure
 
 #: Mil per turn (NATO mil): 6400 mil = 2π rad.
 MIL_PER_TURN = 6400.0
@@ -181,7 +185,7 @@ def write_trajectory(solution: eqx.Module, path: str | Path, *, attrs: dict | No
     return path
 
 
-def trajectory_figure(solution: eqx.Module, *, title: str = ""):
+def trajectory_figure(solution: eqx.Module, *, title: str = "") -> matplotlib.figure.Figure:
     """Figure of one trajectory: height and drift against range and, for models with an
     angle of attack, the total angle of attack (deg) against time. Returns the Figure."""
     import matplotlib
@@ -340,7 +344,7 @@ class FiringTable(eqx.Module):
 
 
 def firing_table(
-    case, elevations: Float[ArrayLike, " n"] | Sequence[float], **settings: Any
+    case: Case, elevations: Float[ArrayLike, " n"] | Sequence[float], **settings: Any
 ) -> FiringTable:
     """Impact data of a `[launch]` case fired at each of `elevations`, in one batched run.
 
@@ -451,7 +455,7 @@ class AimSolution:
 
 
 def aim(
-    case,
+    case: Case,
     range: float,
     *,
     high_angle: bool = False,

@@ -32,6 +32,7 @@ import numpy as np
 import optax
 
 from .._aerodynamics import MachTable
+from .._models.six_dof import SixDof, SixDofConfiguration, SixDofLaunch
 from .._optimize import OptimizeResult, optimize
 from .._results import RESULTS
 from .yaw_of_repose import _c, _theory_at
@@ -99,9 +100,9 @@ class BallisticMatch:
 
 
 def ballistic_match(
-    model,
-    config,
-    launch,
+    model: SixDof,
+    config: SixDofConfiguration,
+    launch: SixDofLaunch,
     *,
     cg_shift: float,
     duration: float,
@@ -109,7 +110,7 @@ def ballistic_match(
     atol: float = 1e-8,
     max_steps: int = 16_384,
     steps: int = 10,
-    optimizer=None,
+    optimizer: optax.GradientTransformation | None = None,
 ) -> BallisticMatch:
     """Find shell II's I_x that matches shell I's range and drift (eqs. 10–12).
 

@@ -12,8 +12,9 @@ import functools
 
 import jax
 import jax.numpy as jnp
+from jaxtyping import ArrayLike, Float
 
-from .._custom_types import ComplexScalarLike, FloatVector, RealScalarLike
+from .._custom_types import ComplexScalarLike, FloatScalar, FloatVector, RealScalarLike
 from .._parameters import NondimensionalParameters
 from .multiple_scales import solve_slow_flow
 
@@ -54,7 +55,15 @@ def _active(params, pbar, matched, blend=2.0):
     return jnp.exp(-((_omegas(params, pbar) / (blend * w1)) ** 2))
 
 
-def induced_roll_slow_flow(pbar0, phases, params, amps, *, matched=True, blend=2.0):
+def induced_roll_slow_flow(
+    pbar0: RealScalarLike,
+    phases: Float[ArrayLike, " terms"],
+    params: NondimensionalParameters,
+    amps: tuple[Float[ArrayLike, " terms"], Float[ArrayLike, " terms"]],
+    *,
+    matched: bool = True,
+    blend: RealScalarLike = 2.0,
+) -> FloatScalar:
     """`p̄₀'` of the slow spin (eqs. 4.9, 4.13, 4.16, 4.18, 4.21), per caliber².
 
     `p̄₀' = k_a⁻²(C*_ℓ0 + C*_ℓp p̄₀) + C*_D p̄₀ + σ₁ |C_r| sin(Φ_r + arg C_r)` with

@@ -25,7 +25,9 @@ additional O(ε) error that grows like `C*² s` (≈ 0.1 % of the Table 1 restor
 
 import diffrax
 import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Complex, Float, Inexact
 
+from .._custom_types import FloatScalar, RealScalarLike
 from .._models._equations import rate_from_xi_rate
 from .._parameters import NondimensionalParameters
 from .critical import resonance_pbar
@@ -48,7 +50,12 @@ def cubic_forcing_vector(params: NondimensionalParameters):
     return jnp.stack([f0, f1], -1)
 
 
-def modal_frequencies(params: NondimensionalParameters, pbar, *, exact: bool = True):
+def modal_frequencies(
+    params: NondimensionalParameters,
+    pbar: RealScalarLike | Float[ArrayLike, "..."],
+    *,
+    exact: bool = True,
+) -> tuple[Complex[Array, "..."], Complex[Array, "..."]]:
     """Complex modal frequencies `(w̃₁, w̃₂)`, `w̃_j = ω_j − iλ_j`, rad/cal.
 
     A free mode is `K_j e^{i w̃_j s}`: `ω_j` its rate (eq. 3.8), `λ_j` its damping exponent
@@ -87,7 +94,13 @@ def modal_amplitudes(params, pbar, state, *, exact: bool = True):
     return k1, x - k1
 
 
-def cubic_response(params, pbar, nu, *, exact: bool = True):
+def cubic_response(
+    params: NondimensionalParameters,
+    pbar: RealScalarLike | Float[ArrayLike, "..."],
+    nu: Inexact[ArrayLike, "..."],
+    *,
+    exact: bool = True,
+) -> tuple[Complex[Array, "..."], Complex[Array, "..."]]:
     """State response `(ξ̂, ŷ)` to the forcing `c₃ = e^{iνs}` (particular solution).
 
     `exact=True`: `(iν − J)⁻¹ f` for the first-order system, `ŷ = μ̂`. `exact=False`: the
@@ -112,7 +125,13 @@ def cubic_response(params, pbar, nu, *, exact: bool = True):
     return x, 1j * nu * x
 
 
-def resonant_gain(params, pbar, *, mode: int = 1, exact: bool = True):
+def resonant_gain(
+    params: NondimensionalParameters,
+    pbar: RealScalarLike | Float[ArrayLike, "..."],
+    *,
+    mode: int = 1,
+    exact: bool = True,
+) -> Complex[Array, "..."]:
     """`g_j`: `K_j' = λ_j K_j + g_j · [stationary part of c₃ e^{−iω_j s}]`.
 
     Paper (eq. 3.21, secular condition of eq. 3.20): `g₁ = iR/(P₀ − 2ω₁)`. Exact: the j-th
@@ -248,7 +267,7 @@ def solve_slow_flow(rhs, y0, s, args=None, *, rtol: float, atol: float, event=No
     return ys, ok
 
 
-def resonant_spin(params: NondimensionalParameters, *, exact: bool = True):
+def resonant_spin(params: NondimensionalParameters, *, exact: bool = True) -> FloatScalar:
     """p̄ with `ω₁(p̄) = p̄` (fundamental roll–yaw resonance), dimensionless.
 
     [`jaxflight.resonance_pbar`][] with the exact nutation rate by default (the rate the

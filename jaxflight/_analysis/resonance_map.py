@@ -16,11 +16,15 @@ spin back) is predicted `diverged`, as is one whose k exceeds the limit.
 """
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float
 
+from .._custom_types import RealScalarLike
 from .._ensemble.engine import EnsembleSettings, run_chunk
 from .._models.coupled import CoupledYawRoll
 from .._parameters import NondimensionalParameters
@@ -100,8 +104,8 @@ def default_duration(params: NondimensionalParameters, pbar0: float) -> float:
 
 def resonance_map(
     params: NondimensionalParameters,
-    k1,
-    gamma0,
+    k1: RealScalarLike | Float[ArrayLike, "..."] | Sequence[RealScalarLike],
+    gamma0: RealScalarLike | Float[ArrayLike, "..."] | Sequence[RealScalarLike],
     *,
     roll_rate: float | None = None,
     duration: float | None = None,
@@ -204,7 +208,7 @@ def resonance_map(
     )
 
 
-def plot_resonance_map(rmap: ResonanceMap, path) -> None:
+def plot_resonance_map(rmap: ResonanceMap, path: str | Path) -> None:
     """Save a figure of the map: outcome as colour, `×` where the slow flow disagrees."""
     import matplotlib
 

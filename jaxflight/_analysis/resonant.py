@@ -7,8 +7,15 @@ import diffrax
 import jax
 import jax.numpy as jnp
 from jax import Array
+from jaxtyping import Complex
 
-from .._custom_types import ComplexScalarLike, ComplexVector, FloatVector, RealScalarLike
+from .._custom_types import (
+    ComplexScalarLike,
+    ComplexVector,
+    FloatScalar,
+    FloatVector,
+    RealScalarLike,
+)
 from .._parameters import NondimensionalParameters
 from .multiple_scales import (
     cubic_correction,
@@ -30,7 +37,13 @@ def _resonance_data(params, pbar, exact):
     return w1, w2, lam1, detune, g1
 
 
-def nutation_slow_flow(B, lam1, detune, g1, phase0):
+def nutation_slow_flow(
+    B: ComplexScalarLike,
+    lam1: RealScalarLike,
+    detune: RealScalarLike,
+    g1: ComplexScalarLike,
+    phase0: ComplexScalarLike,
+) -> Complex[Array, ""]:
     """`B'` of the rotating nutation amplitude `B = K₁ e^{−iΔs}` (eq. 3.21, detuned).
 
     `B' = (λ₁ − iΔ) B + g₁ e^{4iφ₀} B̄³` with the detuning `Δ = p̄ − ω₁`; the nutation mode is
@@ -172,7 +185,9 @@ def _resonant_pbar(params, roll_rate, exact):
     return params.pbar_of(jnp.asarray(roll_rate, dtype=float))
 
 
-def resonant_saddle(params: NondimensionalParameters, *, exact: bool = False):
+def resonant_saddle(
+    params: NondimensionalParameters, *, exact: bool = False
+) -> tuple[FloatScalar, FloatScalar]:
     """The saddle `(u*, β*)` of [`jaxflight.resonant_phase_flow`][] at exact resonance.
 
     `Im(g₁e^{iβ*}) = 0`, `Re(g₁e^{iβ*}) = |g₁|` ⇒ `β* = −arg g₁`, `u* = −λ₁/|g₁|` (positive

@@ -16,13 +16,17 @@ produce a finite circular motion: with sin α → α, cos α → 1 the amplitude
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 from scipy.optimize import brentq
+
+from .._custom_types import RealScalarLike
 
 
 class SideMomentCoefficients(eqx.Module):
@@ -46,7 +50,9 @@ class SideMomentCoefficients(eqx.Module):
     n2: float = 0.0
 
 
-def side_moment_rhs(s, y, c: SideMomentCoefficients):
+def side_moment_rhs(
+    s: RealScalarLike, y: Float[ArrayLike, " 4"], c: SideMomentCoefficients
+) -> Float[Array, " 4"]:
     """d/ds of (α, α', ψ, ψ'), eqs. 54–55 (α = α_t in rad, ψ in rad, s in calibers)."""
     a, da, _psi, dpsi = y[0], y[1], y[2], y[3]
     sa, ca = jnp.sin(a), jnp.cos(a)
@@ -93,7 +99,9 @@ def _existence(c, a):
     ) * c.h2**2 * math.sin(a)
 
 
-def side_moment_characteristic(c: SideMomentCoefficients, alpha0: float, psi_rate0: float):
+def side_moment_characteristic(
+    c: SideMomentCoefficients, alpha0: float, psi_rate0: float
+) -> tuple[RealScalarLike, RealScalarLike, RealScalarLike]:
     """(B, C, D) of eq. 60 at a circular motion: the report's A = 1, B = H₁ + H₂,
     C = H₁H₂ + J + Lψ'₀ cos α₀ (2 − r), D = JH₂ + KL with
     J = −ψ'₀² cos 2α₀ (1 − r) − (m_α + 3m₂α₀²), K = H₂ψ'₀ cos α₀ − (n_α + 3n₂α₀²),
@@ -168,7 +176,9 @@ def side_moment_circular_motions(
     return out
 
 
-def side_moment_jacobian(c: SideMomentCoefficients, alpha0: float, psi_rate0: float):
+def side_moment_jacobian(
+    c: SideMomentCoefficients, alpha0: float, psi_rate0: float
+) -> Float[np.ndarray, "3 3"]:
     """`jax.jacfwd` of eqs. 54–55 in the state (α, α', ψ') at the circular motion."""
 
     def f(x):
@@ -190,7 +200,7 @@ def _leaves_bounds(t, y, args, **kwargs):
 
 def side_moment_integrate(
     c: SideMomentCoefficients,
-    y0,
+    y0: Float[ArrayLike, " 4"] | Sequence[RealScalarLike],
     duration_cal: float,
     n_save: int = 2000,
     *,
@@ -198,7 +208,7 @@ def side_moment_integrate(
     rtol: float = 1e-10,
     atol: float = 1e-12,
     max_steps: int = 2_000_000,
-):
+) -> tuple[Float[np.ndarray, " n_save"], Float[np.ndarray, "n_save 4"], bool]:
     """Integrate eqs. 54–55 (diffrax Tsit5, PID control) from y0 = (α, α', ψ, ψ').
 
     Returns `(s, y, left)`: `y` of shape (n_save, 4), inf after a stop; `left` is True

@@ -39,6 +39,7 @@ from jaxtyping import Array, Float
 
 from .._aerodynamics import AbstractCoefficient, Aerodynamics
 from .._flight import FlightCondition
+from .._models.six_dof import SixDofConfiguration, SixDofSolution
 from .._parameters import Configuration
 from .linear_theory import linear_theory, vacuum_drift, yaw_of_repose, yaw_of_repose_approx
 
@@ -140,7 +141,7 @@ def _running_mean(t, y, window):
     return np.where(inside, mean, np.nan)
 
 
-def repose_along_trajectory(config, solution) -> ReposeHistory:
+def repose_along_trajectory(config: SixDofConfiguration, solution: SixDofSolution) -> ReposeHistory:
     """Yaw of repose (eqs. 5, 7–9) along a 6-DOF trajectory, against its mean yaw.
 
     **Arguments:**
@@ -203,7 +204,7 @@ def repose_along_trajectory(config, solution) -> ReposeHistory:
     )
 
 
-def drift_estimate(config, solution, elevation: float) -> dict:
+def drift_estimate(config: SixDofConfiguration, solution: SixDofSolution, elevation: float) -> dict:
     """Eq. 17 drift of a 6-DOF shot against the 6-DOF's own drift.
 
     `𝔇 = p I_x (sin γ₀)^{3/2}(2gR)^{1/2}(cos γ₀)^{1/2}/[W (X_cg − X_cp)]` with

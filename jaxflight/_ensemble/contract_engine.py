@@ -41,6 +41,7 @@ from .._models.base import AbstractModel, RawSolution
 from .._plausibility import path_extremes
 from .._results import RESULTS
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
+from .engine import EnsembleSettings
 
 _ADAPTIVE_SAVE_POINTS = 201  # save points per sample of the adaptive path (summaries)
 _FIRST_MAX_STEPS = 16_384  # step budget of a first pass; 4x per retry up to _MAX_STEPS
@@ -433,7 +434,7 @@ def run_model_chunk(
     model: AbstractModel,
     params: PyTree,
     y0: Float[ArrayLike, "N state"],
-    settings,
+    settings: EnsembleSettings,
 ) -> ModelChunkOutputs:
     """Integrate `N` samples of any contract model in lockstep, with error control.
 

@@ -19,6 +19,8 @@ from .._case import Case, parse_case
 from .._models import MODELS
 from .._plausibility import EXTREME_UNITS, warn_plausibility
 from .dispersion import Dispersion
+from .engine import EnsembleSettings
+from .executors import AbstractExecutor
 from .job import (
     DEFAULT_CHUNK_SIZE as DEFAULT_CHUNK_SIZE,
     EnsembleJob as EnsembleJob,
@@ -200,9 +202,9 @@ def run_ensemble(
     dispersion: Dispersion | Mapping | None = None,
     chunk_size: int | None = None,
     out: str | Path | None = None,
-    executor=None,
+    executor: str | AbstractExecutor | None = None,
     resume: bool = False,
-    settings=None,
+    settings: EnsembleSettings | None = None,
     model: str | None = None,
     progress: bool = False,
     keep_chunks: bool = False,

@@ -9,15 +9,25 @@ import dataclasses
 import math
 import statistics as _statistics
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import xarray as xr
+from jaxtyping import Array, ArrayLike, Float
 
+from .._case import Case
+from .._custom_types import RealScalarLike
 from .._results import RESULTS
+from .dispersion import Dispersion
+from .engine import EnsembleSettings
 from .output import OUTPUT_VARIABLES
+
+if TYPE_CHECKING:  # annotations only; beartype imports matplotlib by its full name
+    import matplotlib.axes
+    import matplotlib.colors
 
 # --- binomial confidence intervals ----------------------------------------------------------
 
@@ -94,7 +104,12 @@ class Probability:
         )
 
 
-def probability(event, *, confidence: float = 0.95, method: str = "wilson") -> Probability:
+def probability(
+    event: ArrayLike | xr.DataArray | Sequence[bool],
+    *,
+    confidence: float = 0.95,
+    method: str = "wilson",
+) -> Probability:
     """Probability of an event from a boolean per-sample array, with a confidence interval.
 
     **Arguments:**
@@ -113,7 +128,10 @@ def probability(event, *, confidence: float = 0.95, method: str = "wilson") -> P
     return Probability(k / n if n else math.nan, lo, hi, k, n, confidence, method)
 
 
-def quantiles(values, qs: Sequence[float] = (0.05, 0.5, 0.95, 0.99)) -> dict[float, float]:
+def quantiles(
+    values: ArrayLike | xr.DataArray | Sequence[RealScalarLike],
+    qs: Sequence[float] = (0.05, 0.5, 0.95, 0.99),
+) -> dict[float, float]:
     """Empirical quantiles (linear interpolation) of the finite entries of `values`."""
     v = np.asarray(values, dtype=float).ravel()
     v = v[np.isfinite(v)]
@@ -217,7 +235,19 @@ def _outcome_values(ds, outcome):
     return v.astype(float), label
 
 
-def binned_outcome(ds: xr.Dataset, x: str, y: str, outcome="max_total_aoa", *, bins=(30, 30)):
+def binned_outcome(
+    ds: xr.Dataset,
+    x: str,
+    y: str,
+    outcome: str | Callable[[xr.Dataset], ArrayLike | xr.DataArray] = "max_total_aoa",
+    *,
+    bins: int | ArrayLike | Sequence[int | ArrayLike] = (30, 30),
+) -> tuple[
+    Float[np.ndarray, " xe"],
+    Float[np.ndarray, " ye"],
+    Float[np.ndarray, "nx ny"],
+    Float[np.ndarray, "nx ny"],
+]:
     """Mean of an outcome in bins of two inputs (for boolean outcomes: a probability).
 
     **Arguments:**
@@ -251,13 +281,13 @@ def plot_outcome_map(
     ds: xr.Dataset,
     x: str,
     y: str,
-    outcome="max_total_aoa",
+    outcome: str | Callable[[xr.Dataset], ArrayLike | xr.DataArray] = "max_total_aoa",
     *,
-    bins=(30, 30),
-    ax=None,
-    cmap="viridis",
-    **kwargs,
-):
+    bins: int | ArrayLike | Sequence[int | ArrayLike] = (30, 30),
+    ax: "matplotlib.axes.Axes | None" = None,
+    cmap: "str | matplotlib.colors.Colormap" = "viridis",
+    **kwargs: Any,
+) -> "matplotlib.axes.Axes":
     """Plot [`binned_outcome`] as a colour map over two inputs (the sensitivity maps of
     Figs. 11 and 38 of the cruciform paper, e.g. k₁ against the initial phase θ₁).
 
@@ -288,11 +318,11 @@ def plot_histogram(
     ds: xr.Dataset,
     var: str = "max_total_aoa",
     *,
-    bins=50,
+    bins: int | str | ArrayLike | Sequence[RealScalarLike] = 50,
     by_result: bool = True,
-    ax=None,
-    degrees=None,
-):
+    ax: "matplotlib.axes.Axes | None" = None,
+    degrees: bool | None = None,
+) -> "matplotlib.axes.Axes":
     """Histogram of a per-sample variable, stacked by result code if `by_result`.
 
     `degrees` (default: True for `max_total_aoa`) converts radians to degrees.
@@ -333,16 +363,16 @@ def mean_max_aoa(out) -> jax.Array:
 
 
 def statistic_function(
-    case,
+    case: Case,
     statistic: Callable = mean_max_aoa,
     wrt: Sequence[str] = ("Cl0",),
     *,
     n_samples: int,
     seed: int,
-    dispersion=None,
-    settings=None,
+    dispersion: Dispersion | Mapping | None = None,
+    settings: EnsembleSettings | None = None,
     model: str | None = None,
-):
+) -> tuple[Callable[[dict], Float[Array, ""]], dict[str, Float[Array, ""]]]:
     """An ensemble statistic as a jitted function of nominal case values.
 
     **Returns:** `(f, x0)`: `f({key: value}) -> scalar` runs the `n_samples` samples of
@@ -411,17 +441,17 @@ def statistic_function(
 
 
 def statistic_gradient(
-    case,
+    case: Case,
     statistic: Callable = mean_max_aoa,
     wrt: Sequence[str] = ("Cl0",),
     *,
     n_samples: int,
     seed: int,
-    dispersion=None,
-    settings=None,
+    dispersion: Dispersion | Mapping | None = None,
+    settings: EnsembleSettings | None = None,
     model: str | None = None,
     mode: str = "reverse",
-):
+) -> tuple[float, dict[str, float]]:
     """Pathwise gradient of an ensemble statistic with respect to nominal case values.
 
     With the draws of `n_samples` samples held fixed (common random numbers: the same

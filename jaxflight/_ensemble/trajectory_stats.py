@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
+from .._case import Case
 from .._results import RESULTS
 from .stats import probability, quantiles
 
@@ -62,7 +63,7 @@ def nominal_inputs(case, keys: Sequence[str]) -> dict[str, float]:
 
 
 def nominal_sensitivities(
-    case,
+    case: Case,
     keys: Sequence[str],
     *,
     rtol: float = 1e-12,

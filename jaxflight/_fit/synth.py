@@ -5,6 +5,7 @@ from collections.abc import Mapping, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Float
 
 from .._aerodynamics import COEFFICIENT_NAMES
 from .._case import Case
@@ -23,7 +24,9 @@ DEFAULT_NOISE: dict[str, float] = {
 }
 
 
-def station_times(duration: float, stations: int | None = None, spacing: float | None = None):
+def station_times(
+    duration: float, stations: int | None = None, spacing: float | None = None
+) -> Float[np.ndarray, " n"]:
     """Observation times (s) from 0 to `duration`: `stations` evenly spaced, or every `spacing` s."""
     if (stations is None) == (spacing is None):
         raise ValueError("Give exactly one of `stations` (a count) or `spacing` (s).")

@@ -19,7 +19,7 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Complex, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
 from .._checks import check_finite, is_concrete
 from .._custom_types import ComplexScalarLike, RealScalarLike
@@ -116,7 +116,9 @@ class MurphySolution(eqx.Module):
         }
 
 
-def murphy_cubic_rhs(s, y, c: MurphyCoefficients):
+def murphy_cubic_rhs(
+    s: RealScalarLike, y: Float[ArrayLike, " 4"], c: MurphyCoefficients
+) -> Float[Array, " 4"]:
     """d/ds of `[Re ξ, Im ξ, Re ξ', Im ξ']` for Murphy's cubic equation (report eq. 36).
 
     `s` in calibers; `c` the [`jaxflight.MurphyCoefficients`][].

@@ -39,6 +39,7 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
 from .._aerodynamics import as_real as _float
 from .._checks import check_finite, check_positive, is_concrete
+from .._custom_types import RealScalarLike
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from .base import AbstractModel, RawSolution
@@ -200,7 +201,9 @@ def reentry_parameters(config: ReentryConfiguration) -> ReentryParameters:
     )
 
 
-def reentry_rhs(t, y, params: ReentryParameters):
+def reentry_rhs(
+    t: RealScalarLike, y: Float[ArrayLike, " 8"], params: ReentryParameters
+) -> Float[Array, " 8"]:
     """d/dt of `[u, h, p, φ, Re δ, Im δ, Re δ̇, Im δ̇]` (m/s, m, rad/s, rad, rad, rad/s):
     the note's eqs. (1)–(3) in SI with the straight entry path (module docstring)."""
     P = params

@@ -87,6 +87,7 @@ from .._aerodynamics import (
 )
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
+from .._custom_types import RealScalarLike
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from ._trajectory_env import (
@@ -436,7 +437,9 @@ def trim_moment(q, d, speed2, cma, trim, y_body, z_body):
     return q * d * speed2 * cma * (beta_t * z_body - alpha_t * y_body) / norm
 
 
-def six_dof_rhs(t, y, params: SixDofParameters):
+def six_dof_rhs(
+    t: RealScalarLike, y: Float[ArrayLike, " 16"], params: SixDofParameters
+) -> Float[Array, " 16"]:
     """d/dt of `[x, y, z, u_x, u_y, u_z, x̂_x, x̂_y, x̂_z, h_x, h_y, h_z, φ, ê_x, ê_y, ê_z]`
     (m, m/s, 1, rad/s, rad, 1): McCoy's rigid-body equations, the Maple–Synge terms when
     the aerodynamics has them, and the transport of the non-rolling reference ê (module
