@@ -54,25 +54,7 @@ class MachTable(AbstractCoefficient):
             raise ValueError(f"MachTable `mach` must be strictly increasing: {self.mach}.")
 
     def __call__(self, mach, aoa=0.0):
-        return interp_held(mach, self.mach, self.values)
-
-
-def interp_held(x, grid, values):
-    """Piecewise-linear interpolation of `values` over the strictly increasing `grid` at
-    `x`, the end values held outside: `jnp.interp`'s arithmetic, with the interval found
-    by comparing `x` with every node (`searchsorted(method="compare_all")`), which XLA
-    fuses, instead of a binary search, which it runs as a loop: far cheaper under `vmap`
-    on a CPU. Differentiable in `x` and `values`."""
-    n = grid.shape[-1]
-    if n < 2:
-        return jnp.interp(x, grid, values)
-    i = jnp.clip(jnp.searchsorted(grid, x, side="right", method="compare_all"), 1, n - 1)
-    df = values[i] - values[i - 1]
-    dx = grid[i] - grid[i - 1]
-    delta = x - grid[i - 1]
-    f = values[i - 1] + (delta / jnp.where(dx > 0, dx, 1.0)) * df
-    f = jnp.where(x < grid[0], values[0], f)
-    return jnp.where(x > grid[-1], values[-1], f)
+        return jnp.interp(mach, self.mach, self.values)
 
 
 def _strictly_increasing(name, axis, x):

@@ -64,7 +64,7 @@ def test_mach_table_holds_its_ends_and_is_differentiable():
 
 @pytest.mark.parametrize("n", [2, 40])
 def test_mach_table_interpolation_against_numpy(n):
-    # `interp_held` against numpy's np.interp (held ends) inside, outside and on the nodes,
+    # MachTable against numpy's np.interp (held ends) inside, outside and on the nodes,
     # and its derivatives against central differences (x) and the hat weights (values).
     rng = np.random.default_rng(n)
     mach = np.cumsum(rng.uniform(0.05, 0.3, n))
