@@ -104,6 +104,14 @@ class Probability:
         )
 
 
+def failed_mask(result: ArrayLike) -> np.ndarray:
+    """True where an integer result code is an integration failure (`max_steps_reached`,
+    `nonfinite`, `solver_failed`), as opposed to `successful`, `diverged` or
+    `max_duration`."""
+    codes = [RESULTS.code(n) for n in ("max_steps_reached", "nonfinite", "solver_failed")]
+    return np.isin(np.asarray(result), codes)
+
+
 def probability(
     event: ArrayLike | xr.DataArray | Sequence[bool],
     *,
@@ -163,14 +171,7 @@ def summarize(
     result = np.asarray(ds["result"].values)
     aoa = np.asarray(ds["max_total_aoa"].values)
     ok = result == RESULTS.code(RESULTS.successful)
-    failed = np.isin(
-        result,
-        (
-            RESULTS.code(RESULTS.max_steps_reached),
-            RESULTS.code(RESULTS.nonfinite),
-            RESULTS.code(RESULTS.solver_failed),
-        ),
-    )
+    failed = failed_mask(result)
     return {
         "n_samples": int(result.size),
         "counts": RESULTS.counts(result),

@@ -25,7 +25,7 @@ import xarray as xr
 
 from .._case import Case
 from .._results import RESULTS
-from .stats import probability, quantiles
+from .stats import failed_mask, probability, quantiles
 
 #: Estimator of the CEP in [`trajectory_summary`][] (also in the JSON summary).
 CEP_ESTIMATOR = (
@@ -137,14 +137,7 @@ def trajectory_summary(
 
     result = np.asarray(ds["result"].values)
     ok = result == RESULTS.code(RESULTS.successful)
-    failed = np.isin(
-        result,
-        (
-            RESULTS.code(RESULTS.max_steps_reached),
-            RESULTS.code(RESULTS.nonfinite),
-            RESULTS.code(RESULTS.solver_failed),
-        ),
-    )
+    failed = failed_mask(result)
     x = np.asarray(ds["range"].values, float)[ok]
     z = np.asarray(ds["drift"].values, float)[ok]
     nan = math.nan
