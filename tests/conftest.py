@@ -19,20 +19,38 @@ import pytest  # noqa: E402
 import jaxflight as jf  # noqa: E402
 
 
-def pytest_configure(config):
-    """Keep compiled programs between test runs in the pytest cache directory.
+def test_cache_dir():
+    """Where the test session keeps compiled programs: `$JAXFLIGHT_TEST_CACHE_DIR`, else
+    `jax-tests` beside the CLI's cache (`$XDG_CACHE_HOME/jaxflight/jax-tests`, default
+    `~/.cache/jaxflight/jax-tests`). Outside the checkout, so a fresh clone on a machine
+    that ran the suite before starts warm; JAX keys every entry by the program itself, so
+    an edited function compiles anew."""
+    from pathlib import Path
 
-    `.pytest_cache/d/jax-compilation-cache`, shared by xdist workers: a cache size limit
-    switches on JAX's file lock (the `filelock` package), so two workers never read a
-    half-written entry. `JAXFLIGHT_TEST_NO_CACHE=1` switches it off (and keeps equinox's
-    runtime checks raising); a
-    `JAX_COMPILATION_CACHE_DIR` set by the user is left alone.
+    from jaxflight._cli import cache_dir
+
+    if os.environ.get("JAXFLIGHT_TEST_CACHE_DIR"):
+        return Path(os.environ["JAXFLIGHT_TEST_CACHE_DIR"]).expanduser()
+    return cache_dir().parent / "jax-tests"
+
+
+test_cache_dir.__test__ = False  # a helper, not a test
+
+
+def pytest_configure(config):
+    """Keep compiled programs between test runs in `test_cache_dir()`, shared by xdist
+    workers: a cache size limit switches on JAX's file lock (the `filelock` package), so
+    two workers never read a half-written entry. `JAXFLIGHT_TEST_NO_CACHE=1` switches it
+    off (and keeps equinox's runtime checks raising); a `JAX_COMPILATION_CACHE_DIR` set by
+    the user is left alone.
     """
-    if not _CACHE:
+    if not _CACHE or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or getattr(config, "cache", None) is None:
-        return
-    path = config.cache.mkdir("jax-compilation-cache")
+    path = test_cache_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # no writable cache directory: compile every program
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
     try:

@@ -663,8 +663,11 @@ def run_chunk(
     error ratio exceeds 1 are rerun finer (groups padded to powers of two, or whole tiles), and
     those still above 1 are `solver_failed`; see [`EnsembleSettings`][].
 
-    Jitted internally: calls with the same model, settings, step level, `N`, parameter
-    shapes and dtypes reuse one compilation (no recompilation across chunks).
+    Jitted internally: calls with the same model, settings, step level, parameter
+    shapes and dtypes reuse one compilation (no recompilation across chunks). `N` is
+    padded (with copies of sample 0, discarded) to 16, 32, …, 512 samples below the
+    tile and to whole tiles above it, so chunks of 3 and 12, or of 10,000 and 10,100,
+    share one program.
     Differentiable in forward and reverse mode with respect to `params` and the initial
     values (pathwise gradients; `max_total_aoa` is a max over step points,
     differentiable almost everywhere). May be called inside `jit`, `vmap`, `grad`: there
@@ -851,6 +854,12 @@ _MAX_LEVEL = 16  # at most 2^16 times the base number of steps
 _BUCKETS = (16, 32, 64, 128, 256, 512)  # padded sizes of refinement groups (bounded compilations)
 
 
+def _group_size(m, tile):
+    """Padded size of a group of `m` samples: a bucket below the tile, else whole tiles
+    (the engine pads to whole tiles anyway, so whole tiles cost nothing extra)."""
+    return next((b for b in _BUCKETS if m <= b and b < tile), tile * -(-m // tile))
+
+
 def _take(params, state, idx, size):
     """Samples `idx` (padded to `size` with copies of the first)."""
     full = np.concatenate([idx, np.full(size - len(idx), idx[0])])
@@ -878,15 +887,16 @@ def _refined(form, settings, params, state, threads):
     for attempt in range(settings.max_refinements + 1):
         for level in np.unique(levels[pending]):
             idx = pending[levels[pending] == level]
-            if result is None and len(idx) == n:
+            m = len(idx)
+            size = _group_size(m, settings.tile or 1024)
+            if result is None and m == n == size:
                 sub = _group_settings(settings, n, threads)
                 out = _dispatch(form, sub, int(level), params, state, threads)
                 part = jax.tree.map(np.asarray, out)
                 result = part
                 continue
-            m = len(idx)
-            tile = settings.tile or 1024
-            size = next((b for b in _BUCKETS if m <= b and b < tile), tile * -(-m // tile))
+            # Groups (and chunks) of other sizes are padded to a bucket: chunks of 3 and of
+            # 12 samples, or of 10,000 and 10,100, share one compiled program.
             p, st = _take(params, state, idx, size)
             sub = _group_settings(settings, size, threads)
             part = jax.tree.map(np.asarray, _dispatch(form, sub, int(level), p, st, threads))
