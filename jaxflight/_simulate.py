@@ -9,6 +9,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from ._checks import check_positive, is_concrete
+from ._interpolation import Hermite
 from ._models.base import AbstractModel, RawSolution
 from ._precision import warn_if_float32
 from ._results import RESULTS
@@ -37,7 +38,11 @@ def _result_code(model, params, sol, t_stop, y_stop):
 def _solve(model, params, y0, t_save, t1, solver, controller, dt0, max_steps, aoa_limit, adjoint):
     term = diffrax.ODETerm(model.vector_field)
     subs = [diffrax.SubSaveAt(ts=t_save), diffrax.SubSaveAt(t1=True)]
-    saveat = diffrax.SaveAt(subs=subs, dense=model.dense_output)
+    if model.dense_output:
+        # The state at every step, interpolated by `Hermite` (not diffrax's dense output,
+        # which keeps every stage of every step: ~2x the cost of a 6-DOF run).
+        subs.append(diffrax.SubSaveAt(t0=True, steps=True))
+    saveat = diffrax.SaveAt(subs=subs)
     sol = diffrax.diffeqsolve(
         term,
         solver,
@@ -59,6 +64,17 @@ def _solve(model, params, y0, t_save, t1, solver, controller, dt0, max_steps, ao
     ys = jnp.where(valid[:, None], ys, y_stop[None, :])
     # Keep the independent variable finite after a stop: the held state belongs to t_stop.
     t_out = jnp.where(valid, ts, t_stop)
+    interpolation = None
+    if model.dense_output:
+        # Unused step slots hold inf: repeat the stop point there (zero-length intervals).
+        steps_t, steps_y = sol.ts[2], sol.ys[2]
+        used = jnp.isfinite(steps_t)
+        interpolation = Hermite(
+            ts=jnp.where(used, steps_t, t_stop),
+            ys=jnp.where(used[:, None], steps_y, y_stop[None, :]),
+            args=params,
+            field=model.vector_field,
+        )
     stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
     stats["max_steps"] = jnp.asarray(max_steps)
     raw = RawSolution(
@@ -69,7 +85,7 @@ def _solve(model, params, y0, t_save, t1, solver, controller, dt0, max_steps, ao
         y_stop=y_stop,
         result=_result_code(model, params, sol, t_stop, y_stop),
         stats=stats,
-        interpolation=sol if model.dense_output else None,
+        interpolation=interpolation,
     )
     return model.solution(params, raw)
 

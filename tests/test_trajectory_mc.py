@@ -327,3 +327,39 @@ def test_mc_cli_json_on_a_trajectory_case(tmp_path, capsys):
     assert sens["muzzle_velocity"]["range"] == pytest.approx(18.7255, rel=1e-4)
     with netCDF4.Dataset(out) as nc:
         assert json.loads(nc.getncattr("nominal_sensitivity")) == sens
+
+
+def test_case_solver_is_the_ensemble_solver(case, chunk):
+    """`[run] solver = "dopri8"`: the ensemble job takes it, and every sample equals
+    `simulate` with Dopri8 at the same tolerances (not the default Tsit5's numbers)."""
+    import diffrax
+
+    from jaxflight._ensemble.job import make_job
+
+    d8 = parse_case(CASE.replace('model = "point_mass"', 'model = "point_mass"\nsolver = "dopri8"'))
+    assert dict(make_job(d8, seed=1, n_samples=4).settings)["solver"] == "dopri8"
+    assert dict(make_job(case, seed=1, n_samples=4).settings)["solver"] == "tsit5"
+    v, f = V0[:3], CD_FACTOR[:3]
+    params, y0 = _inputs(d8, v, f)
+    st = jaxflight.EnsembleSettings(duration=DURATION, rtol=1e-8, atol=1e-10, solver="dopri8")
+    out = run_model_chunk(d8.model(), params, y0, st)
+    for i in range(3):
+        config, initial = d8.replaced({"muzzle_velocity": v[i], "CD_factor": f[i]})
+        one = jaxflight.simulate(
+            d8.model(),
+            config,
+            initial,
+            duration=DURATION,
+            ts=jnp.linspace(0.0, DURATION, 97),
+            rtol=1e-8,
+            atol=1e-10,
+            solver=diffrax.Dopri8(),
+        )
+        np.testing.assert_allclose(out.summaries["range"][i], one.range, rtol=1e-10)
+    # Tsit5's numbers differ at the tolerance level: the solver really changed.
+    assert (
+        np.max(
+            np.abs(np.asarray(out.summaries["range"]) - np.asarray(chunk.summaries["range"])[:3])
+        )
+        > 1e-9
+    )

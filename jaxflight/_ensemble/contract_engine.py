@@ -7,11 +7,12 @@ equations `simulate` integrates: no second copy of the physics), `stop_events`,
 `final_result`/`stop_result`, `solution` and `summaries`.
 
 - **Default: `simulate`'s integration, vmapped** (`error_control=True`). Each sample is
-  integrated by diffrax's Tsit5 with a PID controller at the study's `rtol`/`atol` (the
+  integrated by diffrax's `settings.solver` (a case's `[run] solver`; default Tsit5, as
+  `simulate`) with a PID controller at the study's `rtol`/`atol` (the
   same meaning as in `simulate`: every accepted step meets the tolerance, rejected steps
   are retried shorter, so a drag table's kinks cost a few rejected steps of that sample
   only), its stop events located by diffrax's root finder, its summaries from the
-  model's `solution` on 201 save points plus the dense interpolation (an apex between
+  model's `solution` on 201 save points plus the step-point interpolation (an apex between
   save points is found, not sampled). Groups of samples are vmapped one after another so
   the dense-output buffers stay within `_GROUP_BYTES`; samples that run out of steps are
   rerun with a 4× step budget (up to `_MAX_STEPS`), eagerly. Measured against the first
@@ -37,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int, PyTree
 
+from .._interpolation import Hermite
 from .._models.base import AbstractModel, RawSolution
 from .._plausibility import path_extremes
 from .._results import RESULTS
@@ -90,47 +92,6 @@ class ModelChunkOutputs(eqx.Module):
 def trace_count() -> int:
     """How many times the contract engine's chunk function has been traced."""
     return _TRACES["run_model_chunk"]
-
-
-class _Hermite(eqx.Module):
-    """Piecewise cubic Hermite interpolation through `(t_j, y_j, f_j)` (nondecreasing t;
-    repeated nodes allowed): the dense output handed to `model.solution`."""
-
-    ts: Float[Array, " m"]
-    ys: Float[Array, "m state"]
-    fs: Float[Array, "m state"]
-
-    def _interval(self, t):
-        m = self.ts.shape[0]
-        i = jnp.clip(jnp.searchsorted(self.ts, t, side="right") - 1, 0, m - 2)
-        t0, t1 = self.ts[i], self.ts[i + 1]
-        dt = t1 - t0
-        ok = dt > 0
-        safe = jnp.where(ok, dt, 1.0)
-        th = jnp.where(ok, jnp.clip((t - t0) / safe, 0.0, 1.0), 0.0)
-        return i, th, jnp.where(ok, dt, 0.0), safe
-
-    def evaluate(self, t):
-        i, th, dt, _ = self._interval(t)
-        h00 = 2 * th**3 - 3 * th**2 + 1
-        h10 = th**3 - 2 * th**2 + th
-        h01 = -2 * th**3 + 3 * th**2
-        h11 = th**3 - th**2
-        return (
-            h00 * self.ys[i]
-            + h10 * dt * self.fs[i]
-            + h01 * self.ys[i + 1]
-            + h11 * dt * self.fs[i + 1]
-        )
-
-    def derivative(self, t):
-        i, th, dt, safe = self._interval(t)
-        d00 = (6 * th**2 - 6 * th) / safe
-        d10 = 3 * th**2 - 4 * th + 1
-        d01 = (-6 * th**2 + 6 * th) / safe
-        d11 = 3 * th**2 - 2 * th
-        value = d00 * self.ys[i] + d10 * self.fs[i] + d01 * self.ys[i + 1] + d11 * self.fs[i + 1]
-        return jnp.where(dt > 0, value, self.fs[i])
 
 
 def _tableau(settings):
@@ -366,7 +327,7 @@ def _run_impl(model, settings, level, params, y0):
             y_stop=ys,
             result=res,
             stats={"num_steps": steps, "num_rejected_steps": jnp.zeros_like(steps)},
-            interpolation=_Hermite(nodes_t, nodes_y, nodes_f),
+            interpolation=Hermite(nodes_t, nodes_y, nodes_f),
         )
         sol = model.solution(p, raw)
         return model.summaries(sol), sol.stop_time, path_extremes(p, sol)
@@ -449,10 +410,11 @@ def run_model_chunk(
       passed to the model's stop events), `method` (tableau; the `-phasor` suffix is
       ignored here), `dt` (base step, in the model's independent variable per s of
       flight), `rtol`, `atol`, `error_control`, `max_refinements`, `dtype`,
-      `segment` (steps between saved states).
+      `segment` (steps between saved states), `solver` (the adaptive path's solver).
 
     With `settings.error_control` (the default) every sample is integrated adaptively as
-    `simulate` integrates it (Tsit5, PID controller at `rtol`/`atol`; `error_ratio` is 1,
+    `simulate` integrates it (`settings.solver`, default Tsit5 as in `simulate`, with a
+    PID controller at `rtol`/`atol`; `error_ratio` is 1,
     the bound every accepted step met, or `inf` for a non-finite state); eagerly, samples
     that ran out of steps are rerun with a larger budget. Without it, fixed steps of
     `settings.method` with the error estimate reported but not acted on (module
@@ -466,11 +428,15 @@ def run_model_chunk(
     return _run(model, settings, 0, params, y0)
 
 
+#: The adaptive path's solvers (`EnsembleSettings.solver`, a case's `[run] solver`).
+SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+
+
 def _group_size(model, n, max_steps):
-    # Dense output keeps `max_steps` steps of solver state per sample (Tsit5: about nine
-    # state vectors per step); groups of samples are vmapped one after another so that a
-    # chunk's buffers stay within `_GROUP_BYTES`.
-    per_sample = 8 * len(model.state_names) * (9 * max_steps if model.dense_output else 64)
+    # A model with dense output keeps the state at each of up to `max_steps` steps per
+    # sample; groups of samples are vmapped one after another so that a chunk's buffers
+    # stay within `_GROUP_BYTES`.
+    per_sample = 8 * len(model.state_names) * (max_steps + 1 if model.dense_output else 64)
     return int(max(1, min(n, _GROUP_BYTES // max(per_sample, 1))))
 
 
@@ -481,7 +447,7 @@ def _adaptive_impl(model, settings, max_steps, group, params, y0):
     real = y0.dtype
     n = y0.shape[0]
     rtol, atol = settings.tolerances
-    solver = diffrax.Tsit5()
+    solver = SOLVERS[settings.solver or "tsit5"]()
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     duration = jnp.asarray(settings.duration, real)
     ts = jnp.linspace(0.0, settings.duration, _ADAPTIVE_SAVE_POINTS).astype(real)

@@ -79,6 +79,7 @@ DTYPES = ("float64", "float32")
 
 _LANES = 16  # samples per SIMD lane group: 16 float32 or 2 × 8 float64 AVX-512 lanes
 _TRACES = {"run_chunk": 0}
+_CONTRACT_SOLVERS = ("tsit5", "dopri5", "dopri8")  # contract_engine.SOLVERS
 _LOCK = threading.Lock()
 _WARM: set = set()  # call signatures already compiled (see `_run_threaded`)
 
@@ -159,6 +160,10 @@ class EnsembleSettings(eqx.Module):
       states per sample.
     - `tile`: samples integrated together (default 1024); a larger chunk runs tile after
       tile so the stage arrays stay in cache. `None`: the whole chunk at once.
+    - `solver`: adaptive solver of the contract-model engine (trajectory and other
+      non-yaw–roll models, `run_model_chunk`): `"tsit5"` (default, as `simulate`),
+      `"dopri5"` or `"dopri8"`; ensembles of a case take its `[run] solver`. Unused by
+      the yaw–roll engine (its method is `method`).
     """
 
     duration: float = eqx.field(static=True)
@@ -176,6 +181,7 @@ class EnsembleSettings(eqx.Module):
     atol: float | None = eqx.field(default=None, static=True)
     error_control: bool = eqx.field(default=True, static=True)
     max_refinements: int = eqx.field(default=4, static=True)
+    solver: str | None = eqx.field(default=None, static=True)
 
     def __check_init__(self):
         def positive(name, value, unit=""):
@@ -205,6 +211,10 @@ class EnsembleSettings(eqx.Module):
                 raise ValueError("`aoa_substeps` must be a positive integer, got None.")
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
                 raise ValueError(f"`{name}` must be a positive integer or None, got {v!r}.")
+        if self.solver is not None and self.solver not in _CONTRACT_SOLVERS:
+            raise ValueError(
+                f"Unknown `solver` {self.solver!r}; choose one of {', '.join(_CONTRACT_SOLVERS)}."
+            )
         if self.dtype not in DTYPES:
             raise ValueError(f"`dtype` must be one of {DTYPES}, got {self.dtype!r}.")
 

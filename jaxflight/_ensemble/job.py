@@ -147,6 +147,8 @@ def make_job(
     # for through the CLI ([run] rtol/atol) and through Python has one fingerprint.
     rtol, atol = settings.tolerances
     settings = dataclasses.replace(settings, rtol=rtol, atol=atol)
+    if settings.solver is None:  # the contract engine integrates as the case's `simulate`
+        settings = dataclasses.replace(settings, solver=_contract_solver(case, model))
     data = {k: v for k, v in case.data.items() if k != "dispersion"}
     if len(dispersion):
         data["dispersion"] = dispersion.to_table()
@@ -226,6 +228,12 @@ def inputs_function(prep: _Prepared):
         return draws, inputs
 
     return g
+
+
+def _contract_solver(case, model: str) -> str | None:
+    """The case's `[run] solver` for models on the contract engine (None otherwise: the
+    yaw–roll engine's method is `EnsembleSettings.method`)."""
+    return case.run.solver if uses_contract_engine(MODELS[model]()) else None
 
 
 def chunk_function(prep: _Prepared, *, threads: int | None = None):

@@ -50,9 +50,10 @@ class RawSolution(eqx.Module):
     - `result`: the integer code of the run's [`jaxflight.RESULTS`][] item (int32,
       `RESULTS.code` of the model's `stop_result`/`final_result`). `stats`: the solver's
       statistics.
-    - `interpolation`: the diffrax `Solution` when the model asked for dense output
-      (`dense_output = True`), else `None`; `interpolation.evaluate(t)` gives the state
-      anywhere in `[t0, t_stop]`.
+    - `interpolation`: when the model asked for dense output (`dense_output = True`),
+      a cubic Hermite interpolation through the state at every step (`_interpolation.py`:
+      fourth order in the step), else `None`; `interpolation.evaluate(t)` and
+      `.derivative(t)` give the state and its rate anywhere in `[t0, t_stop]`.
     """
 
     t: Float[Array, " n"]
