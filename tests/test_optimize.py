@@ -133,4 +133,3 @@ def test_bad_input_is_named(kwargs, match):
 def test_not_finite_at_the_start_raises():
     with pytest.raises(ValueError, match="not finite at x0"):
         jf.optimize(lambda p: jnp.sqrt(p["a"]), {"a": -1.0})
-

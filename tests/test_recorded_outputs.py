@@ -80,7 +80,9 @@ def _compare(got, want, path="$"):
             assert all(got[k] == 0 for k in added), f"{path}: {got}"
             got = {k: v for k, v in got.items() if k not in added}
         keys = set(want) - VOLATILE
-        assert keys == set(got) - VOLATILE - (ADDED - set(want)), f"{path}: keys {sorted(set(got) ^ set(want))}"
+        assert keys == set(got) - VOLATILE - (ADDED - set(want)), (
+            f"{path}: keys {sorted(set(got) ^ set(want))}"
+        )
         for k in sorted(keys):
             _compare(got[k], want[k], f"{path}.{k}")
     elif isinstance(want, list):
