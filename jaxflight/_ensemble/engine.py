@@ -677,7 +677,7 @@ def run_chunk(
     shapes and dtypes reuse one compilation (no recompilation across chunks). `N` is
     padded (with copies of sample 0, discarded) to 16, 32, …, 512 samples below the
     tile and to whole tiles above it, so chunks of 3 and 12, or of 10,000 and 10,100,
-    share one program.
+    share one program (with `tile=None`, the chunk runs unpadded).
     Differentiable in forward and reverse mode with respect to `params` and the initial
     values (pathwise gradients; `max_total_aoa` is a max over step points,
     differentiable almost everywhere). May be called inside `jit`, `vmap`, `grad`: there
@@ -899,7 +899,8 @@ def _refined(form, settings, params, state, threads):
             idx = pending[levels[pending] == level]
             m = len(idx)
             size = _group_size(m, settings.tile or 1024)
-            if result is None and m == n == size:
+            # `tile=None` integrates a chunk as it comes (no padding to whole tiles).
+            if result is None and m == n and (size == n or settings.tile is None):
                 sub = _group_settings(settings, n, threads)
                 out = _dispatch(form, sub, int(level), params, state, threads)
                 part = jax.tree.map(np.asarray, out)

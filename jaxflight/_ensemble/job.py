@@ -89,7 +89,13 @@ class EnsembleJob:
 
 
 def _settings_kwargs(settings) -> tuple[tuple[str, Any], ...]:
-    return tuple((f.name, getattr(settings, f.name)) for f in dataclasses.fields(settings))
+    # `solver` (contract engine only) is left out while unset, so that yaw–roll studies keep
+    # the fingerprints they had before it existed (their run directories stay resumable).
+    return tuple(
+        (f.name, getattr(settings, f.name))
+        for f in dataclasses.fields(settings)
+        if not (f.name == "solver" and settings.solver is None)
+    )
 
 
 def make_job(
