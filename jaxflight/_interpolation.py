@@ -13,7 +13,7 @@ from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 
 class Hermite(eqx.Module):
@@ -52,7 +52,7 @@ class Hermite(eqx.Module):
             self.field(self.ts[i + 1], self.ys[i + 1], self.args),
         )
 
-    def evaluate(self, t: Float[Array, ""]) -> Float[Array, " state"]:
+    def evaluate(self, t: Float[ArrayLike, ""]) -> Float[Array, " state"]:
         """The interpolated state at `t`."""
         i, th, dt, _ = self._interval(t)
         f0, f1 = self._slopes(i)
@@ -62,7 +62,7 @@ class Hermite(eqx.Module):
         h11 = th**3 - th**2
         return h00 * self.ys[i] + h10 * dt * f0 + h01 * self.ys[i + 1] + h11 * dt * f1
 
-    def derivative(self, t: Float[Array, ""]) -> Float[Array, " state"]:
+    def derivative(self, t: Float[ArrayLike, ""]) -> Float[Array, " state"]:
         """The derivative of the interpolant at `t`."""
         i, th, dt, safe = self._interval(t)
         f0, f1 = self._slopes(i)
