@@ -9,7 +9,6 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_positive
-from ._jit import jit_numbers
 
 # U.S. Standard Atmosphere 1976 constants (NOAA-S/T 76-1562, Tables 1-4).
 _G0 = 9.80665  # m/s^2
@@ -105,7 +104,9 @@ class _ISA1976Layers(AbstractAtmosphere):
         """Base temperatures (K) and pressures (Pa) of the layers."""
 
     def _state(self, altitude):
-        return _isa_state(altitude, *self._bases())
+        h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
+        big_h = _R_EARTH * h / (_R_EARTH + h)
+        return _layer_state(big_h, *self._bases())
 
     def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Kinetic temperature (K) at geometric altitude (m)."""
@@ -121,13 +122,6 @@ class _ISA1976Layers(AbstractAtmosphere):
 
     def speed_of_sound(self, altitude):
         return jnp.sqrt(_GAMMA * _R * self.temperature(altitude))
-
-
-@jit_numbers  # one program instead of ~25 eager operations; inlined under a caller's jit
-def _isa_state(altitude, t_base, p_base):
-    h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
-    big_h = _R_EARTH * h / (_R_EARTH + h)
-    return _layer_state(big_h, t_base, p_base)
 
 
 class ISA1976(_ISA1976Layers):

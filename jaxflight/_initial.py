@@ -7,7 +7,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_finite, check_positive
-from ._jit import jit_numbers
 from ._parameters import NondimensionalParameters
 
 
@@ -96,12 +95,7 @@ class ModalInitialState(AbstractInitialState):
         )
 
     def resolve(self, params):
-        return _resolve_modal(self, params)
-
-
-@jit_numbers  # one program instead of ~10 eager operations; inlined under a caller's jit
-def _resolve_modal(initial: ModalInitialState, params):
-    pbar = params.pbar_of(jnp.asarray(initial.roll_rate) * 1.0)
-    w1, w2 = params.epicyclic_rates(pbar)
-    k1, k2 = initial.modal_vectors()
-    return k1 + k2, 1j * (w1 * k1 + w2 * k2), jnp.asarray(initial.roll_angle) * 1.0, pbar
+        pbar = params.pbar_of(jnp.asarray(self.roll_rate) * 1.0)
+        w1, w2 = params.epicyclic_rates(pbar)
+        k1, k2 = self.modal_vectors()
+        return k1 + k2, 1j * (w1 * k1 + w2 * k2), jnp.asarray(self.roll_angle) * 1.0, pbar

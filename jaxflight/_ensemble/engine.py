@@ -673,11 +673,8 @@ def run_chunk(
     error ratio exceeds 1 are rerun finer (groups padded to powers of two, or whole tiles), and
     those still above 1 are `solver_failed`; see [`EnsembleSettings`][].
 
-    Jitted internally: calls with the same model, settings, step level, parameter
-    shapes and dtypes reuse one compilation (no recompilation across chunks). `N` is
-    padded (with copies of sample 0, discarded) to 16, 32, …, 512 samples below the
-    tile and to whole tiles above it, so chunks of 3 and 12, or of 10,000 and 10,100,
-    share one program (with `tile=None`, the chunk runs unpadded).
+    Jitted internally: calls with the same model, settings, step level, `N`, parameter
+    shapes and dtypes reuse one compilation (no recompilation across chunks).
     Differentiable in forward and reverse mode with respect to `params` and the initial
     values (pathwise gradients; `max_total_aoa` is a max over step points,
     differentiable almost everywhere). May be called inside `jit`, `vmap`, `grad`: there
@@ -898,16 +895,16 @@ def _refined(form, settings, params, state, threads):
         for level in np.unique(levels[pending]):
             idx = pending[levels[pending] == level]
             m = len(idx)
-            size = _group_size(m, settings.tile or 1024)
-            # `tile=None` integrates a chunk as it comes (no padding to whole tiles).
-            if result is None and m == n and (size == n or settings.tile is None):
+            if result is None and m == n:
+                # The first pass runs the chunk as it comes. (Padding it to a bucket would
+                # share compilations between chunk sizes, but changes results in the last
+                # bits against the sharded path and the recorded outputs: not done.)
                 sub = _group_settings(settings, n, threads)
                 out = _dispatch(form, sub, int(level), params, state, threads)
                 part = jax.tree.map(np.asarray, out)
                 result = part
                 continue
-            # Groups (and chunks) of other sizes are padded to a bucket: chunks of 3 and of
-            # 12 samples, or of 10,000 and 10,100, share one compiled program.
+            size = _group_size(m, settings.tile or 1024)
             p, st = _take(params, state, idx, size)
             sub = _group_settings(settings, size, threads)
             part = jax.tree.map(np.asarray, _dispatch(form, sub, int(level), p, st, threads))

@@ -16,7 +16,6 @@ from jaxtyping import Array, Complex, Float
 
 from .._checks import check_finite, is_concrete
 from .._initial import AbstractInitialState, DirectInitialState
-from .._jit import jit_numbers
 from .._parameters import Configuration, NondimensionalParameters
 from .._results import RESULTS
 from .._solution import FlightSolution
@@ -151,10 +150,10 @@ class AbstractYawRollModel(AbstractModel):
             )
 
     def init(self, params: NondimensionalParameters, initial: AbstractInitialState):
-        return _init(self, params, initial)
+        return self.initial_state(params, *initial.resolve(params))
 
     def to_independent(self, params: NondimensionalParameters, time):
-        return _arclength(params, time)
+        return params.arclength_of(time)
 
     def independent_rate(self, params: NondimensionalParameters):
         return params.speed / params.diameter
@@ -275,14 +274,3 @@ class AbstractYawRollModel(AbstractModel):
         return Configuration(
             vehicle=config.vehicle, flight=config.flight, aero=config.aero.replace(**changes)
         )
-
-
-# One compiled program each instead of ~20 and ~10 eager operations; inlined under jit.
-@jit_numbers
-def _init(model: AbstractYawRollModel, params: NondimensionalParameters, initial):
-    return model.initial_state(params, *initial.resolve(params))
-
-
-@jit_numbers
-def _arclength(params: NondimensionalParameters, time):
-    return params.arclength_of(time)
