@@ -357,17 +357,30 @@ def _complex(table, key, value):
     raise _err(table, key, f"must be a complex number written [re, im], got {value!r}.")
 
 
+def _list(key, part, value):
+    if not isinstance(value, list):
+        raise _err(
+            "aero",
+            f"{key}.{part}",
+            f"must be a list of numbers (e.g. {part} = [0.5, 0.9, 1.2]), got {value!r}.",
+        )
+    return value
+
+
 def _coefficient(key, value):
     if isinstance(value, dict):
         _check_keys(f"aero.{key}", value, ("mach", "aoa", "values"))
         if "mach" not in value or "values" not in value:
             raise _err("aero", key, "a Mach table needs both `mach` and `values` lists.")
-        mach = [_number("aero", f"{key}.mach", m) for m in value["mach"]]
+        mach = [_number("aero", f"{key}.mach", m) for m in _list(key, "mach", value["mach"])]
         try:
             if "aoa" not in value:
-                vals = [_number("aero", f"{key}.values", v) for v in value["values"]]
+                vals = [
+                    _number("aero", f"{key}.values", v)
+                    for v in _list(key, "values", value["values"])
+                ]
                 return MachTable(mach, vals)
-            aoa = [_number("aero", f"{key}.aoa", a) for a in value["aoa"]]
+            aoa = [_number("aero", f"{key}.aoa", a) for a in _list(key, "aoa", value["aoa"])]
             rows = value["values"]
             if not isinstance(rows, list) or not all(
                 isinstance(r, list) and len(r) == len(aoa) for r in rows

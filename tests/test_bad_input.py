@@ -174,6 +174,54 @@ def test_list_valued_run_keys(key):
         parse_case(text)
 
 
+@pytest.mark.parametrize(
+    "table, part",
+    [
+        ("{mach = 0.5, values = [0.2]}", "mach"),
+        ("{mach = [0.2, 0.5], values = true}", "values"),
+        ("{mach = [0.2, 0.5], aoa = 0.1, values = [[0.2], [0.2]]}", "aoa"),
+    ],
+)
+def test_table_parts_must_be_lists(table, part):
+    # Found by fuzzing: a scalar where a table's list belongs was a TypeError traceback.
+    text = table1_text().replace("Cl0 = 0.20", f"Cl0 = {table}")
+    with pytest.raises(CaseError, match=rf"\[aero\] Cl0\.{part}: must be a list of numbers"):
+        parse_case(text)
+
+
+CASES = Path(jf.__file__).parent / "cases"
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["stability", "m1_105mm"], "model 'six_dof': use `jaxflight trajectory`"),
+        (["stability", "reentry_fig1"], "model 'reentry': use `jaxflight simulate`"),
+        (["stability", "circular_cubic"], "use `jaxflight circular`"),
+        (
+            ["resonance-map", "point_mass_105mm", "--k1", "0.1:0.2:2", "--gamma0", "2"],
+            "model 'point_mass': use `jaxflight trajectory`",
+        ),
+        (
+            ["mc", "m1_105mm", "--samples", "4", "--seed", "1", "--out", "{tmp}/x.nc"],
+            'muzzle_velocity = {dist = "normal", mean = 493',
+        ),
+        (
+            ["mc", "circular_cubic", "--samples", "4", "--seed", "1", "--out", "{tmp}/x.nc"],
+            "model 'murphy_cubic' takes no [dispersion] table",
+        ),
+    ],
+)
+def test_command_on_a_case_of_another_kind(argv, needle, capsys, tmp_path):
+    # Found by running every command on every shipped case: `stability` and
+    # `resonance-map` on a non-yaw-roll case were AttributeError tracebacks.
+    argv = [str(CASES / f"{a}.toml") if (CASES / f"{a}.toml").exists() else a for a in argv]
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    rc, err = _run_main(argv, capsys)
+    assert rc == 2 and needle in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def _case_with_run(extra: str):
     return parse_case(table1_text().replace("[run]", "[run]\n" + extra))
 

@@ -52,11 +52,13 @@ def run(args) -> int:
     """Run `jaxflight resonance-map`; prints a table (or JSON). Returns 0."""
     from .._case import load_case
     from .resonance_map import DEFAULT_DT, plot_resonance_map, resonance_map
+    from .stability_cli import _check_yaw_roll_case
 
     k1 = _k1_range(args.k1)
     if args.gamma0 < 1:
         raise ValueError(f"--gamma0 M must be a positive count, got {args.gamma0}.")
     case = load_case(args.case)
+    _check_yaw_roll_case(case, "`jaxflight resonance-map`")
     rmap = resonance_map(
         case.config.nondimensional(),
         k1,

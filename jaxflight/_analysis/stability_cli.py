@@ -71,6 +71,27 @@ def _theory(params, roll_rate) -> dict:
     return out
 
 
+def _check_yaw_roll_case(case, what: str) -> None:
+    """Refuse a case that is not of the yaw–roll family (its linear theory is undefined)."""
+    if hasattr(getattr(case, "config", None), "nondimensional"):
+        return
+    from .._models import MODELS, AbstractYawRollModel
+
+    family = sorted(k for k, m in MODELS.items() if issubclass(m, AbstractYawRollModel))
+    model = getattr(getattr(case, "run", None), "model", None)
+    if hasattr(getattr(case, "initial", None), "elevation"):
+        other = "`jaxflight trajectory`, `firing-table` or `aim`"
+    elif model == "murphy_cubic":
+        other = "`jaxflight circular` (its steady circular motions)"
+    else:
+        other = "`jaxflight simulate`"
+    raise ValueError(
+        f"{getattr(case, 'source', 'the case')}: {what} works on the linear theory of a "
+        f"yaw–roll case ([flight] and [aero], model {', '.join(family)}); this case has model "
+        f"{model!r}: use {other}."
+    )
+
+
 def stability_report(case, roll_rate: float | None = None) -> dict:
     """The `stability` report of a [`jaxflight.Case`][] as a JSON-ready dict.
 
@@ -80,6 +101,7 @@ def stability_report(case, roll_rate: float | None = None) -> dict:
     lambda2 (Murphy's formulas; `*_exact` the exact exponents); rad/s: omega1, omega2 and
     every roll rate. NaN (no such rate) is written as `null`.
     """
+    _check_yaw_roll_case(case, "`jaxflight stability`")
     params = case.config.nondimensional()
     p0 = float(case.initial.roll_rate) if roll_rate is None else float(roll_rate)
     crit = jax.jit(critical_roll_rates)(params)

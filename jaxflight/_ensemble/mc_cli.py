@@ -155,6 +155,22 @@ def _executor(args):
     return LocalExecutor(threads=args.threads)
 
 
+def _example(case) -> str | None:
+    """A `[dispersion]` line that fits the case's kind, for the missing-table message
+    (`None`: the model takes no dispersion)."""
+    initial = case.initial
+    if hasattr(initial, "elevation"):
+        v0 = float(initial.muzzle_velocity)
+        return f'muzzle_velocity = {{dist = "normal", mean = {v0:g}, std = {0.005 * v0:.3g}}}'
+    vehicle = getattr(case.config, "vehicle", None)
+    if vehicle is None:
+        return None
+    if not hasattr(initial, "k1"):
+        m = float(vehicle.mass)
+        return f'mass = {{dist = "normal", mean = {m:g}, std = {0.005 * m:.3g}}}'
+    return 'k1 = {dist = "uniform", low = 0.02, high = 0.4}'
+
+
 def run(args) -> int:
     """Run `jaxflight mc` from parsed arguments; returns the exit status."""
     from .._case import CaseError, load_case
@@ -164,10 +180,14 @@ def run(args) -> int:
     try:
         case = load_case(args.case)
         if not case.dispersion:
-            raise CaseError(
-                f"{args.case}: no [dispersion] table; add e.g. "
-                'k1 = {dist = "uniform", low = 0.02, high = 0.4}.'
-            )
+            example = _example(case)
+            if example is None:
+                raise CaseError(
+                    f"{args.case}: model {case.run.model!r} takes no [dispersion] table; "
+                    "`jaxflight mc` runs cases with a [vehicle] (yaw–roll, trajectory and "
+                    "re-entry models)."
+                )
+            raise CaseError(f"{args.case}: no [dispersion] table; add one, e.g. {example}.")
         settings = _settings(case, args)
         if args.threads is not None and args.threads < 1:
             raise ValueError(f"--threads must be a positive integer, got {args.threads}.")
