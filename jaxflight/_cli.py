@@ -379,6 +379,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _plausibility_lines(args.command, warnings.showwarning)
+            for opt in ("out", "plot", "report"):
+                if getattr(args, opt, None) == "":
+                    raise ValueError(f"--{opt} is an empty path; give a file name or leave it out.")
             func = args.func if hasattr(args, "func") else None
             if func is None:
                 mod = importlib.import_module(_SUBCOMMANDS[args.command][0])

@@ -525,6 +525,7 @@ def aim(
     f = ranges[idx] - target
     # The bracket: neighbouring scan points (on this branch) whose ranges straddle R.
     lo = hi = None
+    why = f"the range may be too close to the maximum range ≈ {r_max:.6g} m"
     for a, b in zip(idx[:-1], idx[1:]):
         fa, fb = ranges[a] - target, ranges[b] - target
         if fa == 0 or fa * fb < 0:
@@ -533,6 +534,11 @@ def aim(
     if lo is None:
         if not high_angle and idx.size and f[0] > 0:
             lo, hi = 1e-6, grid[idx[0]]  # shorter than the lowest scan point
+            why = (
+                f"the range is shorter than that at {math.degrees(grid[idx[0]]):.3g} deg "
+                f"({ranges[idx[0]]:.6g} m), so close to the muzzle that the shot lands "
+                "within a few integration steps; give a longer range"
+            )
         elif high_angle and idx.size and f[-1] > 0:
             lo, hi = grid[idx[-1]], math.radians(89.9)
         else:
@@ -593,6 +599,5 @@ def aim(
         e = step if a < step < b else 0.5 * (a + b)
     raise ValueError(
         f"aim: Newton did not reach {target:g} m within {tolerance:g} m in {max_iterations} "
-        f"iterations (last elevation {math.degrees(e):.6g} deg); the range may be too close to "
-        f"the maximum range ≈ {r_max:.6g} m."
+        f"iterations (last elevation {math.degrees(e):.6g} deg); {why}."
     )

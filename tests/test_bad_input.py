@@ -222,6 +222,38 @@ def test_command_on_a_case_of_another_kind(argv, needle, capsys, tmp_path):
     assert len(err.strip().splitlines()) == 1
 
 
+def test_empty_output_path(capsys):
+    rc, err = _run_main(["simulate", "--out", ""], capsys)
+    assert rc == 2 and "--out is an empty path" in err
+
+
+@pytest.mark.parametrize(
+    "noise, needle",
+    [("1e30", "--noise yaw: '1e30' is 1e+30 deg"), ("0.1,200", "--noise roll angle: '200'")],
+)
+def test_synth_noise_beyond_any_angle(noise, needle, capsys, tmp_path):
+    with pytest.raises(SystemExit):
+        main(
+            [
+                "synth",
+                str(CASES / "table1.toml"),
+                "--out",
+                str(tmp_path / "s.csv"),
+                "--noise",
+                noise,
+            ]
+        )
+    err = capsys.readouterr().err
+    assert needle in err and "not a measurement sigma" in err
+
+
+@pytest.mark.slow
+def test_aim_shorter_than_the_lowest_scan_shot(capsys):
+    rc, err = _run_main(["aim", str(CASES / "point_mass_105mm.toml"), "--range", "0.5"], capsys)
+    assert rc == 2 and "the range is shorter than that at 1 deg" in err
+    assert "maximum range" not in err
+
+
 def _case_with_run(extra: str):
     return parse_case(table1_text().replace("[run]", "[run]\n" + extra))
 

@@ -25,6 +25,11 @@ def _stations(text: str):
         ) from None
 
 
+#: Largest plausible measurement sigma of an angle channel, rad: beyond it the "data" are
+#: noise (a yaw sigma above 90°, a roll-angle sigma above 180°).
+_NOISE_LIMIT = {"yaw": np.pi / 2, "alpha": np.pi / 2, "beta": np.pi / 2}
+
+
 def _noise_value(text: str, what: str) -> float:
     """A sigma in degrees (deg/s), or in rad (rad/s) with a `rad` suffix; returned in rad."""
     try:
@@ -33,6 +38,13 @@ def _noise_value(text: str, what: str) -> float:
         raise argparse.ArgumentTypeError(f"--noise {what}: not a number: {text!r}") from None
     if not np.isfinite(v) or v < 0:
         raise argparse.ArgumentTypeError(f"--noise {what}: must be >= 0, got {text!r}")
+    limit = _NOISE_LIMIT.get(what, np.pi if what != "roll_rate" else np.inf)
+    if v > limit:
+        raise argparse.ArgumentTypeError(
+            f"--noise {what}: {text!r} is {np.degrees(v):.4g} deg, more than "
+            f"{np.degrees(limit):.0f} deg: not a measurement sigma (degrees by default, "
+            "or rad with a 'rad' suffix)"
+        )
     return v
 
 
