@@ -45,7 +45,10 @@ def test_simplest_csv(tmp_path, table1_case):
         (CSV_OK.replace(",time,", ",stamp,"), r"unknown column 'stamp'"),
         ("flight,alpha\nA,0.1\nA,0.2\n", r"exactly one of the columns 'time'"),
         ("flight,time\nA,0.0\nA,0.1\n", r"no observation column"),
-        (CSV_OK.replace("A,0.04,", "A,0.01,"), r"flight 'A'.*strictly increasing.*rows 5"),
+        (
+            CSV_OK.replace("A,0.04,", "A,0.01,"),
+            r"flight 'A'.*strictly increasing.*rows 5 \(e\.g\. 0\.02 then 0\.01\)",
+        ),
         (
             CSV_OK.replace("B,0.02,0.001", "B,0.02,nan"),
             r"flight 'B'.*'alpha' is NaN or empty at rows 7",

@@ -308,7 +308,7 @@ def _check_times(where, time, rows=None):
         lab = bad + 1 if rows is None else rows[bad + 1]
         raise ObservationError(
             f"{where}: times must be strictly increasing; not at rows {_rows(lab)} "
-            f"(e.g. {time[bad[0]]!r} then {time[bad[0] + 1]!r}). Sort the rows or fix the "
+            f"(e.g. {float(time[bad[0]]):g} then {float(time[bad[0] + 1]):g}). Sort the rows or fix the "
             "flight labels."
         )
 
