@@ -235,12 +235,15 @@ def test_six_dof_firing_table_drift_sides(m1):
 
 @pytest.mark.slow
 def test_six_dof_aim_slope_and_drift_correction(m1):
-    """`aim` on the 6-DOF: the shot lands on the target, its exact ∂range/∂θ matches a
-    central difference to 1e-5, and a right-drifting shell is aimed left."""
+    """`aim` on the 6-DOF (the case's Dopri8 at rtol 1e-8): the shot lands on the target,
+    its exact ∂range/∂θ matches a central difference of the converged solution (rtol 1e-11)
+    to 1e-5 (measured 7.0e-6), and a right-drifting shell is aimed left. (A difference at
+    the case's own tolerance measures the range's jitter between neighbouring step sequences,
+    ~1e-4 m over 2h = 2e-5 rad: 5e-5 relative, not the derivative.)"""
     sol = jf.aim(m1, 9000.0)
     assert abs(sol.range - 9000.0) <= 0.05
     h = 1e-5
-    pair = jf.firing_table(m1, [sol.elevation - h, sol.elevation + h])
+    pair = jf.firing_table(m1, [sol.elevation - h, sol.elevation + h], rtol=1e-11, atol=1e-11)
     fd = float(pair.range[1] - pair.range[0]) / (2 * h)
     np.testing.assert_allclose(sol.range_slope, fd, rtol=1e-5)
     assert sol.drift > 0 and sol.deflection_correction_mil < 0
