@@ -14,7 +14,6 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
@@ -39,7 +38,7 @@ from ._models import MODELS, AbstractModel, LaunchState, PointMassConfiguration
 from ._models.six_dof import SixDofAerodynamics, SixDofConfiguration, SixDofLaunch
 from ._parameters import Configuration
 from ._plausibility import path_extremes, warn_plausibility
-from ._simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, simulate
+from ._simulate import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, SOLVERS, simulate
 from ._vehicle import Vehicle
 
 
@@ -120,11 +119,6 @@ _RUN_KEYS = (
     "solver",
     "duration_cal",
 )
-_SOLVERS = {
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-    "dopri8": diffrax.Dopri8,
-}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -255,7 +249,7 @@ class Case:
             rtol=self.run.rtol,
             atol=self.run.atol,
             max_steps=self.run.max_steps,
-            solver=_SOLVERS[self.run.solver](),
+            solver=SOLVERS[self.run.solver](),
         )
         kwargs.update(overrides)
         model = kwargs.pop("model", None) or self.model()
@@ -930,9 +924,9 @@ def _run(t):
             raise _err("run", "model", f"unknown model {t['model']!r}; known: {', '.join(MODELS)}.")
         kw["model"] = t["model"]
     if "solver" in t:
-        if not isinstance(t["solver"], str) or t["solver"] not in _SOLVERS:
+        if not isinstance(t["solver"], str) or t["solver"] not in SOLVERS:
             raise _err(
-                "run", "solver", f"unknown solver {t['solver']!r}; known: {', '.join(_SOLVERS)}."
+                "run", "solver", f"unknown solver {t['solver']!r}; known: {', '.join(SOLVERS)}."
             )
         kw["solver"] = t["solver"]
     for k in ("duration", "save_interval", "aoa_limit", "rtol", "atol"):

@@ -17,6 +17,9 @@ from ._results import RESULTS
 DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-10
 DEFAULT_MAX_STEPS = 200_000
+#: The solvers a case can name (`[run] solver`), for `simulate` and the contract-model
+#: ensembles alike.
+SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 
 
 def _result_code(model, params, sol, t_stop, y_stop):

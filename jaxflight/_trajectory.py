@@ -257,8 +257,7 @@ def _grow(s: dict, results) -> dict | None:
 
 
 def _one_shot(model, config, initial, elevation, settings, adjoint=None):
-    from ._case import _SOLVERS
-    from ._simulate import simulate
+    from ._simulate import SOLVERS, simulate
 
     shot = eqx.tree_at(lambda i: i.elevation, initial, elevation)
     duration = settings["duration"]
@@ -273,7 +272,7 @@ def _one_shot(model, config, initial, elevation, settings, adjoint=None):
         atol=settings["atol"],
         max_steps=settings["max_steps"],
         aoa_limit=settings["aoa_limit"],
-        solver=_SOLVERS[settings["solver"]](),
+        solver=SOLVERS[settings["solver"]](),
         adjoint=adjoint,
     )
 

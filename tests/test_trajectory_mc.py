@@ -81,7 +81,9 @@ def chunk(case, settings):
     return run_model_chunk(case.model(), params, y0, settings)
 
 
-def _simulated(case, rtol, atol):
+def _simulated(case, rtol, atol, solver=None, n=None):
+    """`simulate` of the first `n` samples (all by default), vmapped."""
+
     def one(v, f):
         config, initial = case.replaced({"muzzle_velocity": v, "CD_factor": f})
         return jaxflight.simulate(
@@ -92,9 +94,10 @@ def _simulated(case, rtol, atol):
             ts=jnp.linspace(0.0, DURATION, 97),
             rtol=rtol,
             atol=atol,
+            solver=solver,
         )
 
-    return jax.jit(jax.vmap(one))(jnp.asarray(V0), jnp.asarray(CD_FACTOR))
+    return jax.jit(jax.vmap(one))(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]))
 
 
 @pytest.fixture(scope="module")
@@ -343,19 +346,8 @@ def test_case_solver_is_the_ensemble_solver(case, chunk):
     params, y0 = _inputs(d8, v, f)
     st = jaxflight.EnsembleSettings(duration=DURATION, rtol=1e-8, atol=1e-10, solver="dopri8")
     out = run_model_chunk(d8.model(), params, y0, st)
-    for i in range(3):
-        config, initial = d8.replaced({"muzzle_velocity": v[i], "CD_factor": f[i]})
-        one = jaxflight.simulate(
-            d8.model(),
-            config,
-            initial,
-            duration=DURATION,
-            ts=jnp.linspace(0.0, DURATION, 97),
-            rtol=1e-8,
-            atol=1e-10,
-            solver=diffrax.Dopri8(),
-        )
-        np.testing.assert_allclose(out.summaries["range"][i], one.range, rtol=1e-10)
+    one = _simulated(d8, 1e-8, 1e-10, solver=diffrax.Dopri8(), n=3)
+    np.testing.assert_allclose(out.summaries["range"], one.range, rtol=1e-10)
     # Tsit5's numbers differ at the tolerance level: the solver really changed.
     assert (
         np.max(

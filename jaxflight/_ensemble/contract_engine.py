@@ -42,6 +42,7 @@ from .._interpolation import Hermite
 from .._models.base import AbstractModel, RawSolution
 from .._plausibility import path_extremes
 from .._results import RESULTS
+from .._simulate import SOLVERS
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine import EnsembleSettings
 
@@ -426,10 +427,6 @@ def run_model_chunk(
     if settings.error_control:
         return _run_adaptive(model, settings, params, y0)
     return _run(model, settings, 0, params, y0)
-
-
-#: The adaptive path's solvers (`EnsembleSettings.solver`, a case's `[run] solver`).
-SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 
 
 def _group_size(model, n, max_steps):

@@ -61,7 +61,7 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 from .._models import AbstractModel
 from .._parameters import NondimensionalParameters
 from .._results import RESULTS
-from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL
+from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL, SOLVERS
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine_forms import HeldForm, form_of
 
@@ -79,7 +79,6 @@ DTYPES = ("float64", "float32")
 
 _LANES = 16  # samples per SIMD lane group: 16 float32 or 2 × 8 float64 AVX-512 lanes
 _TRACES = {"run_chunk": 0}
-_CONTRACT_SOLVERS = ("tsit5", "dopri5", "dopri8")  # contract_engine.SOLVERS
 _LOCK = threading.Lock()
 _WARM: set = set()  # call signatures already compiled (see `_run_threaded`)
 
@@ -211,9 +210,9 @@ class EnsembleSettings(eqx.Module):
                 raise ValueError("`aoa_substeps` must be a positive integer, got None.")
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
                 raise ValueError(f"`{name}` must be a positive integer or None, got {v!r}.")
-        if self.solver is not None and self.solver not in _CONTRACT_SOLVERS:
+        if self.solver is not None and self.solver not in SOLVERS:
             raise ValueError(
-                f"Unknown `solver` {self.solver!r}; choose one of {', '.join(_CONTRACT_SOLVERS)}."
+                f"Unknown `solver` {self.solver!r}; choose one of {', '.join(SOLVERS)}."
             )
         if self.dtype not in DTYPES:
             raise ValueError(f"`dtype` must be one of {DTYPES}, got {self.dtype!r}.")
