@@ -5,6 +5,7 @@ from collections.abc import Sequence
 from typing import ClassVar, NamedTuple, TypeAlias
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -43,8 +44,8 @@ class MachTable(AbstractCoefficient):
     values: Float[Array, " n"]
 
     def __init__(self, mach, values):
-        self.mach = jnp.asarray(mach, dtype=jnp.result_type(float))
-        self.values = jnp.asarray(values, dtype=jnp.result_type(float))
+        self.mach = as_real(mach)
+        self.values = as_real(values)
         if self.mach.ndim != 1 or self.mach.shape != self.values.shape:
             raise ValueError(
                 f"MachTable needs 1-D `mach` and `values` of equal length, got shapes "
@@ -94,9 +95,9 @@ class MachAoaTable(AbstractCoefficient):
     depends_on_aoa: ClassVar[bool] = True
 
     def __init__(self, mach, aoa, values):
-        self.mach = jnp.asarray(mach, dtype=jnp.result_type(float))
-        self.aoa = jnp.asarray(aoa, dtype=jnp.result_type(float))
-        self.values = jnp.asarray(values, dtype=jnp.result_type(float))
+        self.mach = as_real(mach)
+        self.aoa = as_real(aoa)
+        self.values = as_real(values)
         _strictly_increasing("MachAoaTable", "mach", self.mach)
         _strictly_increasing("MachAoaTable", "aoa", self.aoa)
         if self.values.shape != (self.mach.shape[0], self.aoa.shape[0]):
@@ -165,7 +166,17 @@ def coefficient_table() -> str:
 def as_real(x: ArrayLike | Sequence[ArrayLike]) -> Array:
     """`x` (a number, an array or a sequence of numbers, e.g. a case's wind vector) as a
     JAX array of the default floating dtype (float64 when x64 is on)."""
-    return jnp.asarray(x, dtype=jnp.result_type(float))
+    real = jnp.result_type(float)
+    if not isinstance(x, jax.Array) and is_concrete(x):
+        try:
+            host = np.asarray(x)
+        except (TypeError, ValueError):  # ragged or not numbers: jnp's own error below
+            host = np.asarray(None)
+        if host.dtype.kind in "biuf":
+            # Through numpy: `jnp.asarray` of a number or list converts it with one
+            # compiled program per shape (~10 ms each when a case file is read).
+            return jnp.asarray(host.astype(real), dtype=real)
+    return jnp.asarray(x, dtype=real)
 
 
 def coefficient_at(

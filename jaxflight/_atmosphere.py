@@ -9,6 +9,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_positive
+from ._jit import eager_jit
 
 # U.S. Standard Atmosphere 1976 constants (NOAA-S/T 76-1562, Tables 1-4).
 _G0 = 9.80665  # m/s^2
@@ -66,6 +67,13 @@ def _layer_state(big_h, t_base, p_base):
 ISA_MAX_ALTITUDE = _R_EARTH * _H_BASE[-1] / (_R_EARTH - _H_BASE[-1])  # 86 km geometric
 
 
+@eager_jit
+def _geometric_state(altitude, t_base, p_base):
+    """`_layer_state` at geometric altitude (m), clamped to [−5 km, 86 km]."""
+    h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
+    return _layer_state(_R_EARTH * h / (_R_EARTH + h), t_base, p_base)
+
+
 class AbstractAtmosphere(eqx.Module):
     """An atmosphere: density and speed of sound as functions of geometric altitude.
 
@@ -104,9 +112,7 @@ class _ISA1976Layers(AbstractAtmosphere):
         """Base temperatures (K) and pressures (Pa) of the layers."""
 
     def _state(self, altitude):
-        h = jnp.clip(jnp.asarray(altitude), -5000.0, ISA_MAX_ALTITUDE)
-        big_h = _R_EARTH * h / (_R_EARTH + h)
-        return _layer_state(big_h, *self._bases())
+        return _geometric_state(altitude, *self._bases())
 
     def temperature(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Kinetic temperature (K) at geometric altitude (m)."""

@@ -34,6 +34,7 @@ from ._initial import (
     ModalInitialState,
     roll_rate_from_twist,
 )
+from ._jit import model_parameters
 from ._models import MODELS, AbstractModel, LaunchState, PointMassConfiguration
 from ._models.six_dof import SixDofAerodynamics, SixDofConfiguration, SixDofLaunch
 from ._parameters import Configuration
@@ -256,7 +257,7 @@ class Case:
         sol = simulate(model, self.config, self.initial, **kwargs)
         if is_concrete(sol):
             # Trajectories: warn where the path left a table's or the atmosphere's range.
-            warn_plausibility(self, path_extremes(model.parameters(self.config), sol))
+            warn_plausibility(self, path_extremes(model_parameters(model, self.config), sol))
         return sol
 
 
@@ -1214,7 +1215,9 @@ def read_case_text(path: str | Path) -> str:
     Raises `CaseError` naming the file (and, for bytes that are not UTF-8, the line and
     column) when the file is missing, a directory, unreadable or not UTF-8 text.
     """
-    from . import cases as _cases
+    # Not `from . import cases`: that asks the package's __getattr__, which imports the
+    # whole public API (scipy, xarray: ~1 s) before the case is read.
+    _cases = importlib.import_module("jaxflight.cases")
 
     if not Path(path).exists() and _cases._resolve(str(path)) is not None:
         return _cases.case_text(str(path))
@@ -1248,7 +1251,9 @@ def load_case(path: str | Path) -> Case:
     A name resolves to the embedded `jaxflight/cases/NAME.toml` only when no file `path`
     exists; [`jaxflight.list_cases`][] lists them. The format: `docs/case-format.md`.
     """
-    from . import cases as _cases
+    # Not `from . import cases`: that asks the package's __getattr__, which imports the
+    # whole public API (scipy, xarray: ~1 s) before the case is read.
+    _cases = importlib.import_module("jaxflight.cases")
 
     if not Path(path).exists() and _cases._resolve(str(path)) is not None:
         return parse_case(_cases.case_text(str(path)), source=_cases.case_source(str(path)))

@@ -139,6 +139,7 @@ def _add_simulate(sub):
 def _run_simulate(args) -> int:
     from ._case import load_case, read_case_text, table1, table1_text
     from ._files import check_output_path
+    from ._jit import forward_solve
     from ._models import AbstractYawRollModel
     from ._output import plot_run, provenance, summary, write_history
     from ._solution import FlightSolution
@@ -161,7 +162,7 @@ def _run_simulate(args) -> int:
             "neither: use --out (if the model writes histories) or --json."
         )
     t0 = time.perf_counter()
-    sol = case.simulate()
+    sol = case.simulate(adjoint=forward_solve())
     sol.result.block_until_ready()
     wall = time.perf_counter() - t0
     # Trajectory solutions summarise themselves; the yaw–roll summary lives in `_output`.
@@ -368,10 +369,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser(command if command in (*_SUBCOMMANDS, "simulate") else None)
     args = parser.parse_args(argv)
     debug = args.debug or _env_flag(DEBUG_ENV)
-    if args.command == "simulate" and not debug and "equinox" not in sys.modules:
+    if not debug and "equinox" not in sys.modules:
         # diffrax's runtime checks of the save grid are host callbacks, and a program with
-        # callbacks is never written to the compilation cache. `simulate` checks the grid in
-        # Python before compiling and flags non-finite results, so "nan" mode loses nothing.
+        # callbacks is never written to the compilation cache (a 6-DOF `trajectory` was
+        # compiled anew by every call: 5 s). `simulate`, which every command's runs go
+        # through, checks the grid in Python before compiling, and every solver is called
+        # with `throw=False` and reports failures by result code, so "nan" mode loses
+        # nothing.
         os.environ.setdefault("EQX_ON_ERROR", "nan")
     configure_jax(cache=not args.no_cache)
     from ._case import CaseError

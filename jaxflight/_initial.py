@@ -7,6 +7,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_finite, check_positive
+from ._jit import eager_jit
 from ._parameters import NondimensionalParameters
 
 
@@ -95,7 +96,12 @@ class ModalInitialState(AbstractInitialState):
         )
 
     def resolve(self, params):
-        pbar = params.pbar_of(jnp.asarray(self.roll_rate) * 1.0)
-        w1, w2 = params.epicyclic_rates(pbar)
-        k1, k2 = self.modal_vectors()
-        return k1 + k2, 1j * (w1 * k1 + w2 * k2), jnp.asarray(self.roll_angle) * 1.0, pbar
+        return _resolve_modal(self, params)
+
+
+@eager_jit  # one program instead of ~10 eager operations
+def _resolve_modal(initial: ModalInitialState, params):
+    pbar = params.pbar_of(jnp.asarray(initial.roll_rate) * 1.0)
+    w1, w2 = params.epicyclic_rates(pbar)
+    k1, k2 = initial.modal_vectors()
+    return k1 + k2, 1j * (w1 * k1 + w2 * k2), jnp.asarray(initial.roll_angle) * 1.0, pbar

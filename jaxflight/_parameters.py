@@ -6,6 +6,7 @@ from jaxtyping import Array, ArrayLike, Complex, Float
 
 from ._aerodynamics import Aerodynamics
 from ._flight import FlightCondition
+from ._jit import eager_jit
 from ._vehicle import Vehicle
 
 
@@ -124,34 +125,39 @@ class Configuration(eqx.Module):
 
     def nondimensional(self) -> NondimensionalParameters:
         """Murphy nondimensional parameters (coefficients at the flight Mach number)."""
-        v, f = self.vehicle, self.flight
-        mach = None if f.sound_speed is None else f.mach
-        a = self.aero.at(mach)
-        d = jnp.asarray(v.diameter, dtype=jnp.result_type(float))
-        m = jnp.asarray(v.mass, dtype=jnp.result_type(float))
-        star = jnp.asarray(f.density) * v.area * d / (2 * m)
-        speed = jnp.asarray(f.speed, dtype=jnp.result_type(float))
-        return NondimensionalParameters(
-            kt2=m * d**2 / v.Iy,
-            ka2=m * d**2 / v.Ix,
-            inertia_ratio=jnp.asarray(v.Ix, dtype=jnp.result_type(float)) / v.Iy,
-            CNa=star * a.CNa,
-            CD=star * a.CD,
-            Cma=star * a.Cma,
-            Cmq=star * (a.Cmq - a.Cmad),
-            Cmad=star * a.Cmad,
-            Cmpa=star * a.Cmpa,
-            CNgd2=star * a.CNgd2,
-            Cmgd2=star * a.Cmgd2,
-            Cl0=star * a.Cl0,
-            Clp=star * a.Clp,
-            Clgd4=star * a.Clgd4,
-            trim_re=jnp.real(a.trim),
-            trim_im=jnp.imag(a.trim),
-            path_rate=jnp.asarray(f.path_angle_rate, dtype=jnp.result_type(float)) * d / speed,
-            diameter=d,
-            speed=speed,
-            sound_speed=jnp.asarray(
-                jnp.nan if f.sound_speed is None else f.sound_speed, dtype=jnp.result_type(float)
-            ),
-        )
+        return _nondimensional(self)
+
+
+@eager_jit  # one program instead of ~15 eager operations
+def _nondimensional(config: Configuration) -> NondimensionalParameters:
+    v, f = config.vehicle, config.flight
+    mach = None if f.sound_speed is None else f.mach
+    a = config.aero.at(mach)
+    d = jnp.asarray(v.diameter, dtype=jnp.result_type(float))
+    m = jnp.asarray(v.mass, dtype=jnp.result_type(float))
+    star = jnp.asarray(f.density) * v.area * d / (2 * m)
+    speed = jnp.asarray(f.speed, dtype=jnp.result_type(float))
+    return NondimensionalParameters(
+        kt2=m * d**2 / v.Iy,
+        ka2=m * d**2 / v.Ix,
+        inertia_ratio=jnp.asarray(v.Ix, dtype=jnp.result_type(float)) / v.Iy,
+        CNa=star * a.CNa,
+        CD=star * a.CD,
+        Cma=star * a.Cma,
+        Cmq=star * (a.Cmq - a.Cmad),
+        Cmad=star * a.Cmad,
+        Cmpa=star * a.Cmpa,
+        CNgd2=star * a.CNgd2,
+        Cmgd2=star * a.Cmgd2,
+        Cl0=star * a.Cl0,
+        Clp=star * a.Clp,
+        Clgd4=star * a.Clgd4,
+        trim_re=jnp.real(a.trim),
+        trim_im=jnp.imag(a.trim),
+        path_rate=jnp.asarray(f.path_angle_rate, dtype=jnp.result_type(float)) * d / speed,
+        diameter=d,
+        speed=speed,
+        sound_speed=jnp.asarray(
+            jnp.nan if f.sound_speed is None else f.sound_speed, dtype=jnp.result_type(float)
+        ),
+    )

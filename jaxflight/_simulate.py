@@ -10,6 +10,7 @@ from jaxtyping import ArrayLike, Float
 
 from ._checks import check_positive, is_concrete
 from ._interpolation import Hermite
+from ._jit import model_init, model_parameters
 from ._models.base import AbstractModel, RawSolution
 from ._precision import warn_if_float32
 from ._results import RESULTS
@@ -156,7 +157,7 @@ def simulate(
     check_positive("rtol", rtol)
     check_positive("atol", atol)
     warn_if_float32()
-    params = model.parameters(config)
+    params = model_parameters(model, config)
     model.check_parameters(params)
     model.check_initial(params, initial, aoa_limit)
     if ts is None:
@@ -183,7 +184,7 @@ def simulate(
             raise ValueError("`ts` must be increasing and lie within [0, duration] seconds.")
     duration = jnp.asarray(duration, dtype=jnp.result_type(float))
     ts = jnp.asarray(ts, dtype=jnp.result_type(float))
-    y0 = model.init(params, initial)
+    y0 = model_init(model, params, initial)
     t1 = model.to_independent(params, duration)
     t_save = jnp.minimum(model.to_independent(params, ts), t1)
     solver = diffrax.Tsit5() if solver is None else solver

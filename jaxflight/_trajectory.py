@@ -30,6 +30,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._case import Case
 from ._files import atomic_output, check_output_path
+from ._jit import model_parameters
 from ._plausibility import path_extremes, warn_plausibility
 from ._results import RESULTS
 
@@ -283,7 +284,7 @@ def _table_run(model, config, initial, elevations, settings):
         sol = _one_shot(model, config, initial, e, settings)
         out = {k: v for k, v in model.summaries(sol).items()}
         out["result"] = sol.result
-        return out, path_extremes(model.parameters(config), sol)
+        return out, path_extremes(model_parameters(model, config), sol)
 
     return jax.vmap(one)(elevations)
 
@@ -394,7 +395,7 @@ def _firing_table(case, elevations, settings: dict) -> tuple[FiringTable, dict]:
 def _range_and_slope(model, config, initial, elevation, settings):
     def rng(e):
         sol = _one_shot(model, config, initial, e, settings, adjoint=diffrax.ForwardMode())
-        extremes = path_extremes(model.parameters(config), sol)
+        extremes = path_extremes(model_parameters(model, config), sol)
         return sol.range, (sol.drift, sol.result, sol.time_of_flight, extremes)
 
     # Forward mode: one input, so one tangent pass beside the primal.

@@ -84,6 +84,7 @@ def trajectory_summary(case, sol, wall: float) -> dict:
 def run(args) -> int:
     from ._case import read_case_text
     from ._files import check_output_path
+    from ._jit import forward_solve
     from ._output import provenance
     from ._trajectory import plot_trajectory, write_trajectory
 
@@ -93,7 +94,7 @@ def run(args) -> int:
         check_output_path(args.plot, suffixes=(".png", ".pdf", ".svg"), what="--plot")
     case = load_trajectory_case(args.case)
     t0 = time.perf_counter()
-    sol = case.simulate()
+    sol = case.simulate(adjoint=forward_solve())
     sol.result.block_until_ready()
     info = trajectory_summary(case, sol, time.perf_counter() - t0)
     if args.out:

@@ -45,6 +45,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .._aerodynamics import AbstractCoefficient, as_real as _float, coefficient_at as _coef
 from .._checks import is_concrete
+from .._jit import traced_once
 from .._results import RESULTS
 from ._trajectory_env import (
     TrajectoryEnvironment,
@@ -217,7 +218,7 @@ class ModifiedPointMass(AbstractModel):
         return jnp.ones_like(params.environment.gravity)
 
     def vector_field(self, t, y, params):
-        return modified_point_mass_rhs(t, y, params)
+        return _modified_point_mass_rhs_program(t, y, params)
 
     def stop_events(self, params, aoa_limit):
         return ground_impact_event()
@@ -255,3 +256,6 @@ class ModifiedPointMass(AbstractModel):
 
     def summaries(self, solution: ModifiedPointMassSolution) -> dict[str, Array]:
         return {k: getattr(solution, k) for k in self.summary_units}
+
+
+_modified_point_mass_rhs_program = traced_once(modified_point_mass_rhs)

@@ -22,6 +22,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from .._aerodynamics import AbstractCoefficient, Coefficient, as_real as _float, coefficient_at
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
+from .._jit import traced_once
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from ._trajectory_env import (
@@ -250,7 +251,7 @@ class PointMass(AbstractModel):
         return jnp.ones_like(params.environment.gravity)
 
     def vector_field(self, t, y, params):
-        return point_mass_rhs(t, y, params)
+        return _point_mass_rhs_program(t, y, params)
 
     def stop_events(self, params, aoa_limit):
         return ground_impact_event()
@@ -339,3 +340,6 @@ class PointMass(AbstractModel):
     def with_fit_coefficients(self, config: PointMassConfiguration, changes):
         # `tree_at`, not a re-construction: the checks of `__init__` need concrete values.
         return eqx.tree_at(lambda c: c.drag, config, changes["CD"])
+
+
+_point_mass_rhs_program = traced_once(point_mass_rhs)

@@ -40,6 +40,7 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 from .._aerodynamics import as_real as _float
 from .._checks import check_finite, check_positive, is_concrete
 from .._custom_types import RealScalarLike
+from .._jit import model_init, traced_once
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from .base import AbstractModel, RawSolution
@@ -374,7 +375,7 @@ class Reentry(AbstractModel):
 
     def check_initial(self, params, initial, aoa_limit) -> None:
         super().check_initial(params, initial, aoa_limit)
-        y0 = self.init(params, initial)
+        y0 = model_init(self, params, initial)
         if is_concrete(y0):
             y = np.asarray(y0)
             if not np.all(np.isfinite(y)):
@@ -411,7 +412,7 @@ class Reentry(AbstractModel):
         return jnp.ones_like(params.speed)
 
     def vector_field(self, t, y, params):
-        return reentry_rhs(t, y, params)
+        return _reentry_rhs_program(t, y, params)
 
     def stop_events(self, params, aoa_limit):
         def ground(t, y, args, **kwargs):
@@ -462,3 +463,6 @@ class Reentry(AbstractModel):
             "max_roll_rate": jnp.maximum(jnp.max(p), ys[2]),
             "stop_time": solution.stop_time,
         }
+
+
+_reentry_rhs_program = traced_once(reentry_rhs)

@@ -88,6 +88,7 @@ from .._aerodynamics import (
 from .._atmosphere import ISA1976, AbstractAtmosphere
 from .._checks import check_finite, check_positive, is_concrete
 from .._custom_types import RealScalarLike
+from .._jit import model_init, traced_once
 from .._results import RESULTS
 from .._vehicle import Vehicle
 from ._trajectory_env import (
@@ -620,7 +621,7 @@ class SixDof(AbstractModel):
 
     def check_initial(self, params, initial, aoa_limit):
         super().check_initial(params, initial, aoa_limit)
-        y0 = self.init(params, initial)
+        y0 = model_init(self, params, initial)
         if is_concrete(y0) and not np.all(np.isfinite(np.asarray(y0))):
             raise ValueError("The initial state is not finite; check the launch values.")
 
@@ -631,7 +632,7 @@ class SixDof(AbstractModel):
         return jnp.ones_like(params.environment.gravity)
 
     def vector_field(self, t, y, params):
-        return six_dof_rhs(t, y, params)
+        return _six_dof_rhs_program(t, y, params)
 
     def stop_events(self, params, aoa_limit):
         sin2_limit = jnp.sin(jnp.minimum(aoa_limit, jnp.pi / 2)) ** 2
@@ -700,3 +701,6 @@ class SixDof(AbstractModel):
 
     def summaries(self, solution: SixDofSolution) -> dict[str, Array]:
         return {k: getattr(solution, k) for k in self.summary_units}
+
+
+_six_dof_rhs_program = traced_once(six_dof_rhs)

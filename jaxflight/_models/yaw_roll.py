@@ -16,6 +16,7 @@ from jaxtyping import Array, Complex, Float
 
 from .._checks import check_finite, is_concrete
 from .._initial import AbstractInitialState, DirectInitialState
+from .._jit import eager_jit
 from .._parameters import Configuration, NondimensionalParameters
 from .._results import RESULTS
 from .._solution import FlightSolution
@@ -153,7 +154,7 @@ class AbstractYawRollModel(AbstractModel):
         return self.initial_state(params, *initial.resolve(params))
 
     def to_independent(self, params: NondimensionalParameters, time):
-        return params.arclength_of(time)
+        return _arclength(params, time)
 
     def independent_rate(self, params: NondimensionalParameters):
         return params.speed / params.diameter
@@ -274,3 +275,8 @@ class AbstractYawRollModel(AbstractModel):
         return Configuration(
             vehicle=config.vehicle, flight=config.flight, aero=config.aero.replace(**changes)
         )
+
+
+@eager_jit  # one program instead of ~10 eager operations
+def _arclength(params: NondimensionalParameters, time):
+    return params.arclength_of(time)

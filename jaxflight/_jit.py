@@ -1,0 +1,92 @@
+"""How set-up code and vector fields become compiled programs: start-up cost.
+
+A command's start is dominated by JAX's per-program overhead, not by computing:
+
+- `eager_jit`: case set-up (the atmosphere at an altitude, the nondimensional parameters,
+  the initial state) is a few dozen scalar operations. Run eagerly, each is its own
+  dispatch (~10 ms each at a command's start, most of it looking the program up in the
+  compilation cache); jitted, they are one. Under a caller's trace (`jit`, `vmap`, `grad`)
+  the function is called as it is, so the caller's compiled program is exactly what it was
+  without this wrapper: a nested `jit` there would change results in the last bits (XLA
+  fuses across the call differently), and recorded ensemble outputs would no longer
+  reproduce.
+- `traced_once`: a model's vector field as a nested program, traced once per solve.
+- `forward_solve`: the adjoint of a solve that is not differentiated.
+"""
+
+import functools
+from collections.abc import Callable
+from typing import TypeVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax._src import core as _jax_core
+
+_F = TypeVar("_F", bound=Callable)
+
+
+def _as_array(x):
+    # Python floats as arrays, so that one program serves every case (`eqx.filter_jit`
+    # would treat them as static and compile once per value). bool is an int: static.
+    if isinstance(x, float | complex):
+        return jnp.asarray(x)
+    return x
+
+
+def _tracing(tree) -> bool:
+    """Whether a JAX transformation is active (`jit`, `vmap`, `grad`, `eval_shape`), even
+    when `tree` itself holds concrete values closed over by the traced function."""
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree)):
+        return True
+    # No public API says whether a trace is active; without this one, assume one is
+    # (the plain function: correct, only slower when eager).
+    clean = getattr(_jax_core, "trace_state_clean", None)
+    return clean is None or not clean()
+
+
+def eager_jit(fn: _F) -> _F:
+    """`fn` under `eqx.filter_jit` when called outside any JAX transformation, else `fn`
+    itself.
+
+    Python float and complex arguments (at any depth of a pytree) are passed as arrays;
+    integers, strings and `None` stay static."""
+    jitted = eqx.filter_jit(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if _tracing((args, kwargs)):
+            return fn(*args, **kwargs)
+        args, kwargs = jax.tree.map(_as_array, (args, kwargs))
+        return jitted(*args, **kwargs)
+
+    return wrapper
+
+
+@eager_jit
+def model_parameters(model, config):
+    """`model.parameters(config)`, as one program when called eagerly."""
+    return model.parameters(config)
+
+
+@eager_jit
+def model_init(model, params, initial):
+    """`model.init(params, initial)`, as one program when called eagerly."""
+    return model.init(params, initial)
+
+
+def traced_once(fn: _F) -> _F:
+    """`fn` (a model's vector field) as a nested program, so that its jaxpr is traced
+    once per solve instead of once per use: a diffrax solve traces the vector field ~11
+    times (solver step, error estimate, events, dense output, the solution's rates),
+    ~0.1 s each for a 6-DOF model. XLA inlines the call, so results are bitwise equal
+    (tests/test_startup.py: point-mass, modified-point-mass, 6-DOF and re-entry cases)."""
+    return eqx.filter_jit(fn)
+
+
+def forward_solve():
+    """The adjoint for a solve that is not differentiated (a command's single run):
+    `diffrax.ForwardMode()` runs the solver as a plain `while` loop, which traces in
+    0.2–0.3 s less than the default checkpointed loop, with bitwise the same result."""
+    return diffrax.ForwardMode()
