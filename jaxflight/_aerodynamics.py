@@ -163,9 +163,9 @@ def coefficient_table() -> str:
     return "\n".join(rows)
 
 
-def as_real(x: ArrayLike | Sequence[ArrayLike]) -> Array:
-    """`x` (a number, an array or a sequence of numbers, e.g. a case's wind vector) as a
-    JAX array of the default floating dtype (float64 when x64 is on)."""
+def as_real(x: ArrayLike | Sequence[ArrayLike] | Sequence[Sequence[ArrayLike]]) -> Array:
+    """`x` (a number, an array, a sequence of numbers such as a case's wind vector, or a
+    table's rows) as a JAX array of the default floating dtype (float64 when x64 is on)."""
     real = jnp.result_type(float)
     if not isinstance(x, jax.Array) and is_concrete(x):
         try:
