@@ -1,8 +1,10 @@
 """Command-line interface: `jaxflight simulate | stability | mc | fit | synth`.
 
 Start-up is kept short: only the chosen subcommand's module is imported (`jaxflight --help`
-and `--version` import neither JAX nor the physics), and compiled programs are kept in JAX's
-persistent compilation cache (`cache_dir()`), so a repeated command skips XLA compilation.
+and `--version` import neither JAX nor the physics), compiled programs are kept in JAX's
+persistent compilation cache (`cache_dir()`), so a repeated command skips XLA compilation,
+and a command's own programs are kept whole beside it (`_kept_programs`), so a repeated
+command skips tracing them too.
 """
 
 import argparse
@@ -377,9 +379,18 @@ def main(argv: list[str] | None = None) -> int:
         # with `throw=False` and reports failures by result code, so "nan" mode loses
         # nothing.
         os.environ.setdefault("EQX_ON_ERROR", "nan")
-    configure_jax(cache=not args.no_cache)
+    jax_module = sys.modules.get("jax")
+    in_process = bool(jax_module and jax_module.config.jax_compilation_cache_dir)
+    cache = configure_jax(cache=not args.no_cache)
     from ._case import CaseError
+    from ._kept_programs import directory as kept_directory, enable as keep_programs
 
+    # A command's top-level programs are kept beside the compilation cache: by a command's
+    # own process, for this call only (a caller that configured JAX's cache itself, such as
+    # a notebook or the tests calling `main`, compiles as the Python API does).
+    kept = kept_directory()
+    if cache is not None and not in_process:
+        keep_programs(cache / "programs")
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _plausibility_lines(args.command, warnings.showwarning)
@@ -399,6 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"jaxflight {args.command}: interrupted.", file=sys.stderr)
         return 130
+    finally:
+        keep_programs(kept)
 
 
 if __name__ == "__main__":

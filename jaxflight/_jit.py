@@ -22,7 +22,8 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jax._src import core as _jax_core
+
+from ._kept_programs import kept_program, tracing
 
 _F = TypeVar("_F", bound=Callable)
 
@@ -35,28 +36,18 @@ def _as_array(x):
     return x
 
 
-def _tracing(tree) -> bool:
-    """Whether a JAX transformation is active (`jit`, `vmap`, `grad`, `eval_shape`), even
-    when `tree` itself holds concrete values closed over by the traced function."""
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree)):
-        return True
-    # No public API says whether a trace is active; without this one, assume one is
-    # (the plain function: correct, only slower when eager).
-    clean = getattr(_jax_core, "trace_state_clean", None)
-    return clean is None or not clean()
-
-
 def eager_jit(fn: _F) -> _F:
     """`fn` under `eqx.filter_jit` when called outside any JAX transformation, else `fn`
     itself.
 
     Python float and complex arguments (at any depth of a pytree) are passed as arrays;
-    integers, strings and `None` stay static."""
-    jitted = eqx.filter_jit(fn)
+    integers, strings and `None` stay static. A command keeps these programs on disk
+    (`_kept_programs`)."""
+    jitted = kept_program(fn)
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        if _tracing((args, kwargs)):
+        if tracing((args, kwargs)):
             return fn(*args, **kwargs)
         args, kwargs = jax.tree.map(_as_array, (args, kwargs))
         return jitted(*args, **kwargs)

@@ -11,6 +11,7 @@ from jaxtyping import ArrayLike, Float
 from ._checks import check_positive, is_concrete
 from ._interpolation import Hermite
 from ._jit import model_init, model_parameters
+from ._kept_programs import kept_program
 from ._models.base import AbstractModel, RawSolution
 from ._precision import warn_if_float32
 from ._results import RESULTS
@@ -38,7 +39,7 @@ def _result_code(model, params, sol, t_stop, y_stop):
     return RESULTS.code(result)
 
 
-@eqx.filter_jit
+@kept_program  # eqx.filter_jit; kept on disk between runs of a command
 def _solve(model, params, y0, t_save, t1, solver, controller, dt0, max_steps, aoa_limit, adjoint):
     term = diffrax.ODETerm(model.vector_field)
     subs = [diffrax.SubSaveAt(ts=t_save), diffrax.SubSaveAt(t1=True)]

@@ -31,6 +31,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from ._case import Case
 from ._files import atomic_output, check_output_path
 from ._jit import model_parameters
+from ._kept_programs import kept_program
 from ._plausibility import path_extremes, warn_plausibility
 from ._results import RESULTS
 
@@ -278,7 +279,7 @@ def _one_shot(model, config, initial, elevation, settings, adjoint=None):
     )
 
 
-@eqx.filter_jit
+@kept_program  # eqx.filter_jit; kept on disk between runs of a command
 def _table_run(model, config, initial, elevations, settings):
     def one(e):
         sol = _one_shot(model, config, initial, e, settings)
@@ -391,7 +392,7 @@ def _firing_table(case, elevations, settings: dict) -> tuple[FiringTable, dict]:
 # --- aiming -----------------------------------------------------------------------------
 
 
-@eqx.filter_jit
+@kept_program
 def _range_and_slope(model, config, initial, elevation, settings):
     def rng(e):
         sol = _one_shot(model, config, initial, e, settings, adjoint=diffrax.ForwardMode())
