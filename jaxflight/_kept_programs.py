@@ -42,7 +42,7 @@ from jax._src import core as _jax_core
 _F = TypeVar("_F", bound=Callable)
 _FORMAT = 2
 _PROTOCOL = 4
-#: Entries kept; beyond that the least recently used are deleted (~0.6–3 MB each).
+#: Entries kept; beyond that the least recently used are deleted (10 kB–3.4 MB each).
 MAX_ENTRIES = 64
 
 _directory: Path | None = None

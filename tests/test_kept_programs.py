@@ -252,6 +252,7 @@ sys.exit(rc)
 """
 
 
+@pytest.mark.slow  # 15 s: three command runs, two cold compilations
 def test_the_cli_keeps_programs_beside_its_compilation_cache(tmp_path):
     # point_mass_105mm: a program with LAPACK calls, whose handlers a loaded program must
     # find initialised (a segfault otherwise).
