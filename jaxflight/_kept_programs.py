@@ -30,7 +30,6 @@ import pickle
 import platform
 import re
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -38,6 +37,8 @@ from typing import TypeVar
 import equinox as eqx
 import jax
 from jax._src import core as _jax_core
+
+from ._files import atomic_output
 
 _F = TypeVar("_F", bound=Callable)
 _FORMAT = 2
@@ -214,14 +215,8 @@ def _store(path: Path, key: str, compiled, skeleton, lapack: bool) -> bool:
         return False
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".pkl")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.replace(tmp, path)  # never a half-written entry under the key's name
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_output(path) as tmp:  # never a half-written entry under the key's name
+            tmp.write_bytes(data)
         entries = sorted(path.parent.glob("*.pkl"), key=lambda p: p.stat().st_mtime)
         for old in entries[:-MAX_ENTRIES]:
             old.unlink(missing_ok=True)
