@@ -5,6 +5,8 @@ and `--version` import neither JAX nor the physics), compiled programs are kept 
 persistent compilation cache (`cache_dir()`), so a repeated command skips XLA compilation,
 and a command's own programs are kept whole beside it (`_kept_programs`), so a repeated
 command skips tracing them too.
+The command's process (`entry`) also collects garbage rarely while it starts and
+freezes its objects before shutdown.
 """
 
 import argparse

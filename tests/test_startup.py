@@ -132,3 +132,51 @@ def test_vector_field_program_is_bitwise_neutral(monkeypatch, name, module, prog
     plain = case.simulate(duration=3.0)
     for a, b in zip(jax.tree.leaves(nested), jax.tree.leaves(plain), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_command_process_collects_rarely_and_freezes_at_exit(monkeypatch):
+    """`entry` (the `jaxflight` command and `python -m jaxflight`) runs `main` with the
+    start-up thresholds, passes its exit status on, and freezes what is alive before the
+    interpreter's shutdown; `main` itself leaves the collector alone."""
+    import gc
+
+    from jaxflight import _cli
+
+    seen = {}
+
+    def fake_main(argv=None):
+        seen["thresholds"] = gc.get_threshold()
+        seen["frozen"] = gc.get_freeze_count()
+        return 3
+
+    before = gc.get_threshold()
+    monkeypatch.setattr(_cli, "main", fake_main)
+    try:
+        with pytest.raises(SystemExit) as stop:
+            _cli.entry()
+        assert stop.value.code == 3
+        assert seen["thresholds"] == _cli._GC_THRESHOLDS != before
+        assert seen["frozen"] == 0 and gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+        gc.set_threshold(*before)
+
+
+@pytest.mark.slow  # a cold compile of the table1 solve in a new process (~10 s)
+def test_command_process_writes_complete_files(tmp_path):
+    """A file written by `python -m jaxflight` is complete after the frozen shutdown."""
+    out = tmp_path / "run.nc"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "JAXFLIGHT_CACHE_DIR": str(tmp_path / "c")}
+    case = tmp_path / "short.toml"
+    text = (REPO / "jaxflight" / "cases" / "table1.toml").read_text()
+    case.write_text(text.replace("duration = 30.0", "duration = 0.5"))
+    subprocess.run(
+        [sys.executable, "-m", "jaxflight", "simulate", str(case), "--out", str(out)],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
+    import xarray as xr
+
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["time"] == 101 and np.all(np.isfinite(ds["total_aoa"].values))
