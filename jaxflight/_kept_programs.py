@@ -242,12 +242,14 @@ def _rebuild(skeleton, arrays):
     return jax.tree.unflatten(tree, [next(arrays) if isinstance(x, _Slot) else x for x in slots])
 
 
-_cache_hits = [0]
+_cache_hits = 0  # JAX's persistent-cache hits in this process, once `_compile` listens
+_listening = False
 
 
 def _count_cache_hit(event: str, **kwargs) -> None:
+    global _cache_hits
     if event == "/jax/compilation_cache/cache_hits":
-        _cache_hits[0] += 1
+        _cache_hits += 1
 
 
 def _compile(lowered):
@@ -261,27 +263,25 @@ def _compile(lowered):
     read from its lowering, so a program that cannot be kept still uses the cache."""
     from jax._src import compilation_cache as cc
 
-    if _count_cache_hit not in _listeners:
+    global _listening
+    if not _listening:
         jax.monitoring.register_event_listener(_count_cache_hit)
-        _listeners.append(_count_cache_hit)
+        _listening = True
     lowered_calls = set(re.findall(r"custom_call @([\w.$-]+)", lowered.as_text()))
     keepable = all(t.startswith("lapack_") for t in lowered_calls)
     switch = keepable and hasattr(cc, "is_cache_used") and hasattr(cc, "_cache_used")
     if switch:
         cc.is_cache_used(jax.devices()[0].client)  # settle JAX's once-per-process check
         used, cc._cache_used = cc._cache_used, False
-    hits = _cache_hits[0]
+    hits = _cache_hits
     try:
         compiled = lowered.compile()
     finally:
         if switch:
             cc._cache_used = used
-    if not keepable or _cache_hits[0] != hits:
+    if not keepable or _cache_hits != hits:
         return compiled, None
     return compiled, _lapack_calls(compiled)
-
-
-_listeners: list = []
 
 
 def kept_program(fn: _F) -> _F:

@@ -206,6 +206,22 @@ def test_firing_table_with_drag_matches_single_runs():
             )
 
 
+def test_firing_table_parts_on_threads_change_nothing():
+    """The shots dealt into one part per thread (padded when the count does not divide)
+    give bitwise the table of one program holding every shot, in the caller's order."""
+    case = jf.load_case("point_mass_105mm")
+    e = np.radians([20.0, 65.0, 45.0, 5.0, 30.0])  # unsorted, 5 = 2 + 2 + padding
+    one = jf.firing_table(case, e, threads=1)
+    for threads in (2, 3, 8):
+        dealt = jf.firing_table(case, e, threads=threads)
+        for key in ("elevation", "range", "drift", "time_of_flight", "max_height", "result"):
+            np.testing.assert_array_equal(np.asarray(getattr(dealt, key)), getattr(one, key))
+    assert len(set(np.round(np.asarray(one.range), 3))) == 5  # every row its own shot
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="threads"):
+            jf.firing_table(case, e, threads=bad)
+
+
 # --- 6-DOF ----------------------------------------------------------------------------
 
 

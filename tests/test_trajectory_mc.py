@@ -166,6 +166,26 @@ def test_batch_order_does_not_change_any_sample(case, settings, chunk):
     np.testing.assert_array_equal(np.asarray(rev.step_level), np.asarray(chunk.step_level)[order])
 
 
+def test_threads_do_not_change_any_sample(case, settings, chunk):
+    """A chunk split into equal parts on threads (padded to whole lane groups) gives
+    bitwise the samples of one program, and so does a smaller chunk of the same samples."""
+    v0 = np.concatenate([V0, V_NOM + SIGMA * np.linspace(-2.0, 2.0, 28)])  # 40: 2 parts of 32
+    factor = np.concatenate([CD_FACTOR, np.ones(28)])
+    params, y0 = _inputs(case, v0, factor)
+    one = run_model_chunk(case.model(), params, y0, settings, threads=1)
+    outs = [run_model_chunk(case.model(), params, y0, settings, threads=t) for t in (2, 3)]
+    n = len(V0)  # `chunk`: the first 12 alone, default threads
+    for k in chunk.summaries:
+        np.testing.assert_array_equal(np.asarray(chunk.summaries[k]), one.summaries[k][:n])
+    for out in outs:
+        for k in chunk.summaries:
+            np.testing.assert_array_equal(np.asarray(out.summaries[k]), one.summaries[k])
+        np.testing.assert_array_equal(np.asarray(out.result), one.result)
+        np.testing.assert_array_equal(np.asarray(out.final_state), one.final_state)
+    with pytest.raises(ValueError, match="threads"):
+        run_model_chunk(case.model(), params, y0, settings, threads=0)
+
+
 @pytest.mark.slow
 def test_range_dispersion_matches_exact_sensitivity(case):
     # Small σ: range − R(V̄) = R'(V̄)·(V − V̄) + O(σ²), so std(range) = |R'|·std(V). The

@@ -43,6 +43,7 @@ from .._models.base import AbstractModel, RawSolution
 from .._plausibility import path_extremes
 from .._results import RESULTS
 from .._simulate import SOLVERS
+from .._threads import default_threads, map_in_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine import EnsembleSettings
 
@@ -52,6 +53,7 @@ _MAX_STEPS = 1_048_576
 _GROUP_BYTES = 256 * 1024**2  # dense-output buffers of one vmapped group of samples
 _ROOT_ITERATIONS = 24  # Illinois iterations locating a stop crossing on a partial step
 _TRACES = {"run_model_chunk": 0}
+_LANES = 16  # samples per SIMD lane group (as `engine._LANES`)
 
 # End kinds of a sample (internal).
 _RUNNING, _ROOT, _CONDITION, _NONFINITE = 0, 1, 2, 3
@@ -397,6 +399,8 @@ def run_model_chunk(
     params: PyTree,
     y0: Float[ArrayLike, "N state"],
     settings: EnsembleSettings,
+    *,
+    threads: int | None = None,
 ) -> ModelChunkOutputs:
     """Integrate `N` samples of any contract model in lockstep, with error control.
 
@@ -412,6 +416,11 @@ def run_model_chunk(
       ignored here), `dt` (base step, in the model's independent variable per s of
       flight), `rtol`, `atol`, `error_control`, `max_refinements`, `dtype`,
       `segment` (steps between saved states), `solver` (the adaptive path's solver).
+    - `threads`: CPU threads of the adaptive path called eagerly (default: the cores
+      available). The samples are split into up to that many equal parts of whole lane
+      groups of 16 (padded with copies of sample 0, discarded) integrated concurrently
+      by one compiled program; per-sample results do not depend on it (tested bitwise).
+      Traced, one program runs every sample.
 
     With `settings.error_control` (the default) every sample is integrated adaptively as
     `simulate` integrates it (`settings.solver`, default Tsit5 as in `simulate`, with a
@@ -424,8 +433,12 @@ def run_model_chunk(
     **Returns:** [`ModelChunkOutputs`][].
     """
     params, y0 = _check_inputs(model, params, y0, settings)
+    if threads is None:
+        threads = default_threads()
+    if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
+        raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
     if settings.error_control:
-        return _run_adaptive(model, settings, params, y0)
+        return _run_adaptive(model, settings, params, y0, threads)
     return _run(model, settings, 0, params, y0)
 
 
@@ -496,13 +509,37 @@ def _adaptive_impl(model, settings, max_steps, group, params, y0):
 _adaptive = eqx.filter_jit(_adaptive_impl)
 
 
-def _run_adaptive(model, settings, params, y0):
+def _adaptive_in_parts(model, settings, max_steps, params, y0, threads):
+    """`_adaptive` of every sample, in up to `threads` equal parts run concurrently
+    (XLA-CPU runs one computation per core; the parts share one compiled program), each
+    padded to whole lane groups with copies of sample 0 (discarded)."""
+    n = y0.shape[0]
+    # Parts of whole SIMD lane groups: every sample then takes the same vectorised code
+    # path whatever the part it is in (a remainder loop rounds differently: 3e-15 seen),
+    # so results do not depend on the number of threads.
+    parts = max(1, min(threads, -(-n // _LANES)))
+    size = _LANES * -(-n // (parts * _LANES))
+    full = np.concatenate([np.arange(n), np.zeros(parts * size - n, np.int64)])
+    params, y0 = jax.tree.map(lambda x: jnp.asarray(x)[full], (params, y0))
+    group = _group_size(model, size, max_steps)
+
+    def run(i):
+        sl = slice(i * size, (i + 1) * size)
+        p, y = jax.tree.map(lambda x: x[sl], (params, y0))
+        return jax.block_until_ready(_adaptive(model, settings, max_steps, group, p, y))
+
+    program = (model, settings, max_steps, group, params, y0[:size])
+    outs = map_in_threads(run, [(i,) for i in range(parts)], program)
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *outs)
+
+
+def _run_adaptive(model, settings, params, y0, threads=1):
     n = y0.shape[0]
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((params, y0)))
     max_steps = _FIRST_MAX_STEPS
-    out = _adaptive(model, settings, max_steps, _group_size(model, n, max_steps), params, y0)
     if traced:
-        return out
+        return _adaptive(model, settings, max_steps, _group_size(model, n, max_steps), params, y0)
+    out = _adaptive_in_parts(model, settings, max_steps, params, y0, threads)
     # Samples that ran out of steps are rerun with a 4x budget, up to `_MAX_STEPS`.
     while max_steps < _MAX_STEPS:
         idx = np.flatnonzero(np.asarray(out.result) == RESULTS.code(RESULTS.max_steps_reached))
@@ -510,9 +547,7 @@ def _run_adaptive(model, settings, params, y0):
             break
         max_steps *= 4
         sub_p = jax.tree.map(lambda x: x[idx], params)
-        part = _adaptive(
-            model, settings, max_steps, _group_size(model, idx.size, max_steps), sub_p, y0[idx]
-        )
+        part = _adaptive_in_parts(model, settings, max_steps, sub_p, y0[idx], threads)
         out = jax.tree.map(lambda a, b: jnp.asarray(a).at[idx].set(b), out, part)
     return out
 

@@ -45,11 +45,9 @@ Design (measurements in `docs/ensemble-engine.md` and `benchmarks/resonance_mc.p
   one state per segment instead of one per step.
 """
 
-import concurrent.futures
 import dataclasses
 import functools
 import math
-import os
 import threading
 
 import equinox as eqx
@@ -62,6 +60,7 @@ from .._models import AbstractModel
 from .._parameters import NondimensionalParameters
 from .._results import RESULTS
 from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL, SOLVERS
+from .._threads import default_threads, map_in_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine_forms import HeldForm, form_of
 
@@ -80,7 +79,6 @@ DTYPES = ("float64", "float32")
 _LANES = 16  # samples per SIMD lane group: 16 float32 or 2 × 8 float64 AVX-512 lanes
 _TRACES = {"run_chunk": 0}
 _LOCK = threading.Lock()
-_WARM: set = set()  # call signatures already compiled (see `_run_threaded`)
 
 
 def _has_avx512() -> bool:
@@ -97,15 +95,6 @@ def _has_avx512() -> bool:
 #: bitwise unchanged and max |ξ| agrees to an ulp (tested). Callers that `jit` around
 #: [`run_chunk`][] pass these to their own `jax.jit(..., compiler_options=...)`.
 COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512} if _has_avx512() else {}
-
-
-def default_threads() -> int:
-    """CPU cores this process may use (`os.sched_getaffinity`): [`run_chunk`][]'s default
-    number of threads."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def trace_count() -> int:
@@ -952,11 +941,6 @@ def _assign(r, idx, x):
     return r
 
 
-def _signature(args):
-    leaves, treedef = jax.tree.flatten(args)
-    return treedef, tuple((x.shape, x.dtype) if hasattr(x, "shape") else x for x in leaves)
-
-
 def _run_threaded(args, n, parts, size):
     """`_run` on `parts` slices of `size` samples (whole tiles), one thread each.
 
@@ -976,24 +960,9 @@ def _run_threaded(args, n, parts, size):
         p = jax.tree.map(lambda x: x if jnp.ndim(x) == 0 else x[sl], params)
         return jax.block_until_ready(_run(form, settings, level, p, *(x[sl] for x in state)))
 
-    # The first call of a signature compiles; running it alone keeps concurrent threads
-    # from compiling the same program twice.
-    sig = _signature((form, settings, level, params, size))
-    with _LOCK:
-        try:
-            first = sig not in _WARM
-        except TypeError:  # an unhashable static leaf: always run the first part alone
-            first, sig = True, None
-    outs = {}
-    if first:
-        outs[0] = part(0)
-        if sig is not None:
-            with _LOCK:
-                _WARM.add(sig)
-    rest = [i for i in range(parts) if i not in outs]
-    with concurrent.futures.ThreadPoolExecutor(len(rest)) as pool:
-        outs.update(zip(rest, pool.map(part, rest)))
-    ordered = [outs[i] for i in range(parts)]
+    ordered = map_in_threads(
+        part, [(i,) for i in range(parts)], (form, settings, level, params, size)
+    )
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *ordered)
 
 

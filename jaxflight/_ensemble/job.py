@@ -257,7 +257,7 @@ def chunk_function(prep: _Prepared, *, threads: int | None = None):
 
         def f(seed, indices):
             draws, inputs = g(seed, indices)
-            return draws, run_model_chunk(prep.model, *inputs, prep.settings)
+            return draws, run_model_chunk(prep.model, *inputs, prep.settings, threads=threads)
 
         return f
 
