@@ -365,7 +365,8 @@ def firing_table(
     same number of elevations reuses the compilation). The shots are dealt into one equal
     part per CPU core (every `threads`-th elevation; the last part padded with a copy of
     the first shot, discarded), run concurrently: 100 elevations of the 105 mm 6-DOF in
-    3.0 s instead of 5.8 s on 2 cores, with bitwise the same table (tested). A shot that has not landed at
+    2.2 s instead of 3.95 s on 2 cores (`benchmarks/threads_ab.py`), with bitwise the same
+    table (tested). A shot that has not landed at
     `duration` has result `max_duration` and its "impact" values are those at `duration`.
     A [`jaxflight.PlausibilityWarning`][] names each coefficient table (or the
     atmosphere) whose range the shots left.
