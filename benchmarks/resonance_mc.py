@@ -44,6 +44,7 @@ import scipy.integrate  # noqa: E402
 import jaxflight as jf  # noqa: E402
 from jaxflight._ensemble import engine  # noqa: E402
 from jaxflight._ensemble._integrators import TABLEAUS  # noqa: E402
+from jaxflight._threads import default_threads  # noqa: E402
 
 DURATION = 20.0
 
@@ -323,7 +324,7 @@ def main():
         steps=settings.num_steps,
         tile=settings.tile,
         aoa_substeps=settings.aoa_substeps,
-        threads=engine.default_threads(),
+        threads=default_threads(),
         compiler_options=engine.COMPILER_OPTIONS,
     )
     rec["numba_threads"] = numba.get_num_threads()

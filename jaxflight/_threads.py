@@ -12,6 +12,8 @@ import threading
 from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
+import jax
+
 _LOCK = threading.Lock()
 _WARM: set = set()  # signatures whose program has been compiled (see `map_in_threads`)
 
@@ -25,11 +27,18 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def resolve_threads(threads: int | None) -> int:
+    """`threads` checked (a positive integer), or `default_threads()` for None."""
+    if threads is None:
+        return default_threads()
+    if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
+        raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
+    return threads
+
+
 def signature(args: Any) -> Hashable:
     """What a compiled program of `args` depends on: their tree structure, the shape and
     dtype of every array leaf and the other leaves themselves."""
-    import jax
-
     leaves, treedef = jax.tree.flatten(args)
     return treedef, tuple((x.shape, x.dtype) if hasattr(x, "shape") else x for x in leaves)
 

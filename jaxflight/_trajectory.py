@@ -34,7 +34,7 @@ from ._jit import model_parameters
 from ._kept_programs import kept_program
 from ._plausibility import path_extremes, warn_plausibility
 from ._results import RESULTS
-from ._threads import default_threads, map_in_threads
+from ._threads import map_in_threads, resolve_threads
 
 if TYPE_CHECKING:  # annotations only; beartype imports matplotlib by its full name
     import matplotlib.figure
@@ -384,11 +384,7 @@ def _firing_table(case, elevations, settings: dict) -> tuple[FiringTable, dict]:
     _check_trajectory_case(case)
     e = check_elevations(elevations)
     settings = dict(settings)
-    threads = settings.pop("threads", None)
-    if threads is None:
-        threads = default_threads()
-    elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise ValueError(f"`threads` must be a positive integer, got {threads!r}.")
+    threads = resolve_threads(settings.pop("threads", None))
     s = _settings(case, settings)
     out, extremes = _dealt_table_run(case, e, s, threads)
     while (bigger := _grow(s, out["result"])) is not None:
@@ -408,7 +404,8 @@ def _dealt_table_run(case, elevations: np.ndarray, s: dict, threads: int):
     n = len(elevations)
     parts = max(1, min(threads, n))
     size = -(-n // parts)
-    index = np.arange(parts * size).reshape(size, parts).T.ravel()  # part-major deal
+    p = np.arange(parts * size)
+    index = (p % size) * parts + p // size  # slot j of part i holds shot j*parts + i
     index[index >= n] = 0  # padding: the first shot again, discarded
     dealt = jnp.asarray(elevations[index])
 

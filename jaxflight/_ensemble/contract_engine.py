@@ -43,7 +43,7 @@ from .._models.base import AbstractModel, RawSolution
 from .._plausibility import path_extremes
 from .._results import RESULTS
 from .._simulate import SOLVERS
-from .._threads import default_threads, map_in_threads
+from .._threads import map_in_threads, resolve_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine import EnsembleSettings
 
@@ -433,10 +433,7 @@ def run_model_chunk(
     **Returns:** [`ModelChunkOutputs`][].
     """
     params, y0 = _check_inputs(model, params, y0, settings)
-    if threads is None:
-        threads = default_threads()
-    if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
-        raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
+    threads = resolve_threads(threads)
     if settings.error_control:
         return _run_adaptive(model, settings, params, y0, threads)
     return _run(model, settings, 0, params, y0)

@@ -60,7 +60,7 @@ from .._models import AbstractModel
 from .._parameters import NondimensionalParameters
 from .._results import RESULTS
 from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL, SOLVERS
-from .._threads import default_threads, map_in_threads
+from .._threads import map_in_threads, resolve_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine_forms import HeldForm, form_of
 
@@ -650,7 +650,7 @@ def run_chunk(
     - `roll_angle0`: φ₀, rad, `(N,)`. `pbar0`: p̄₀ = p d/V, `(N,)`.
       (These are what `initial.resolve(params)` returns.)
     - `settings`: [`jaxflight.EnsembleSettings`][].
-    - `threads`: CPU threads (default `default_threads`, the cores available). The
+    - `threads`: CPU threads (default: the cores available, `os.sched_getaffinity`). The
       chunk's tiles are split into that many equal parts run concurrently; results do not
       depend on it. Under a JAX transformation (`jit`, `vmap`, `grad`) the chunk runs as one
       computation on one thread, compiled with the caller's options (pass
@@ -704,10 +704,7 @@ def run_chunk(
         leaves[name] = leaf
     params = NondimensionalParameters(**leaves)
     form = form_of(model, params)
-    if threads is None:
-        threads = default_threads()
-    if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
-        raise ValueError(f"`threads` must be a positive integer or None, got {threads!r}.")
+    threads = resolve_threads(threads)
     state = (xi0, dxi0_ds, roll_angle0, pbar0)
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((params, state))):
         # No data-dependent refinement under a transformation: one step for all samples

@@ -101,7 +101,7 @@ class LocalExecutor(AbstractExecutor):
     - `task`: the chunk function `(job, index) -> arrays` (default
       [`compute_chunk`], pipelined; a custom task runs synchronously — for testing).
     - `threads`: CPU threads for the engine (default: the cores available, see
-      `engine.default_threads`); per-sample results do not depend on it.
+      `jaxflight._threads.default_threads`); per-sample results do not depend on it.
     """
 
     def __init__(
