@@ -27,8 +27,9 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def resolve_threads(threads: int | None) -> int:
-    """`threads` checked (a positive integer), or `default_threads()` for None."""
+def resolve_threads(threads: Any) -> int:
+    """`threads` checked (a positive integer), or `default_threads()` for None. (Any
+    value is accepted here, so that a bad one gets this message, not a type-check error.)"""
     if threads is None:
         return default_threads()
     if not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
