@@ -51,7 +51,9 @@ kernels cached its time is mostly jaxflight's compilation, ~5 min on a loaded 2-
 """
 
 import argparse
+import dataclasses
 import datetime
+import functools
 import json
 import math
 import os
@@ -74,6 +76,7 @@ from _numba_soa import FASTMATH, Emitter, compile_module  # noqa: E402
 from error_control import CASES, MODELS  # noqa: E402
 
 import jaxflight as jf  # noqa: E402
+from jaxflight._ensemble import compiled  # noqa: E402
 from jaxflight._ensemble._integrators import TABLEAUS  # noqa: E402
 from tests.reference_flight import CASES as CASE_DIR, Raw, modal_samples  # noqa: E402
 
@@ -446,8 +449,9 @@ class Problem:
         self.s1 = float(p.arclength_of(duration))
         self.s_window = float(p.arclength_of(max(duration - self.settings.lock_in_window, 0.0)))
 
-    def engine(self):
-        out = jf.run_chunk(self.model, self.params, *self.samples, self.settings)
+    def engine(self, backend="auto"):
+        settings = dataclasses.replace(self.settings, backend=backend)
+        out = jf.run_chunk(self.model, self.params, *self.samples, settings)
         jax.block_until_ready(out.result)
         return out
 
@@ -598,6 +602,19 @@ class NaiveRow:
         )
 
 
+def _as_dict(out):
+    """A jaxflight `ChunkOutputs` in the baselines' output form (dict of numpy arrays)."""
+    if isinstance(out, dict):
+        return out
+    return dict(
+        result=np.asarray(out.result),
+        max_total_aoa=np.asarray(out.max_total_aoa, float),
+        final_roll_rate=np.asarray(out.final_roll_rate, float),
+        lock_in=np.asarray(out.lock_in),
+        emax=np.asarray(out.error_ratio, float),
+    )
+
+
 def compare(ref, out):
     """Max differences of a baseline's outputs from jaxflight's (samples both successful)."""
     r0 = np.asarray(ref.result)
@@ -651,7 +668,14 @@ def run_case(name, dtype, n, reps, lanes, naive):
     soa = SoaRow(prob, levels, lanes, sub)
     soa()
     compile_soa = time.perf_counter() - t
-    rows = {"jaxflight": prob.engine, "numba_soa": soa}
+    t = time.perf_counter()
+    prob.engine("xla")
+    compile_xla = time.perf_counter() - t
+    rows = {
+        "jaxflight": prob.engine,
+        "jaxflight_xla": functools.partial(prob.engine, "xla"),
+        "numba_soa": soa,
+    }
     rec = dict(
         n=n,
         dtype=dtype,
@@ -666,7 +690,8 @@ def run_case(name, dtype, n, reps, lanes, naive):
         flops_per_step=step_flops(soa.flops),
         flops_by_part=dict(soa.flops),
         useful_sample_steps=useful_sample_steps(prob, ref),
-        compile_s=dict(jaxflight=compile_jf, numba_soa=compile_soa),
+        compile_s=dict(jaxflight=compile_jf, jaxflight_xla=compile_xla, numba_soa=compile_soa),
+        backend="compiled" if compiled.available() else "xla",
         rows={},
     )
     if naive and prob.phasor and prob.free_roll and dtype == "float64":
@@ -677,7 +702,8 @@ def run_case(name, dtype, n, reps, lanes, naive):
         rows["numba_naive"] = nv
     for k, fn in rows.items():
         if k != "jaxflight":
-            rec["rows"][k] = dict(verify=compare(ref, fn()))
+            out = fn()
+            rec["rows"][k] = dict(verify=compare(ref, _as_dict(out)))
         else:
             rec["rows"][k] = {}
     times = {k: [] for k in rows}

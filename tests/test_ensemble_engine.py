@@ -307,7 +307,7 @@ def test_vector_width_option_keeps_results(table1_case):
     states bitwise, the dense maximum of |ξ| to an ulp."""
     params = _resonance_config(table1_case).nondimensional()
     init = _resolve(params, _samples(64, seed=61, k1_max=0.4))
-    settings = engine.EnsembleSettings(duration=6.0, error_control=False)
+    settings = engine.EnsembleSettings(duration=6.0, error_control=False, backend="xla")
     fast = engine.run_chunk(jf.CoupledYawRoll(), params, *init, settings, threads=1)
     params64 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), params)
     default = eqx.filter_jit(engine._run_impl)(

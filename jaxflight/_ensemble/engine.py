@@ -61,6 +61,7 @@ from .._parameters import NondimensionalParameters
 from .._results import RESULTS
 from .._simulate import DEFAULT_ATOL, DEFAULT_RTOL, SOLVERS
 from .._threads import map_in_threads, resolve_threads
+from . import compiled
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
 from .engine_forms import HeldForm, form_of
 
@@ -152,6 +153,11 @@ class EnsembleSettings(eqx.Module):
       non-yaw–roll models, `run_model_chunk`): `"tsit5"` (default, as `simulate`),
       `"dopri5"` or `"dopri8"`; ensembles of a case take its `[run] solver`. Unused by
       the yaw–roll engine (its method is `method`).
+    - `backend`: where an eager CPU chunk runs: `"auto"` (default: the C kernel compiled
+      from the engine's own program when a C compiler is found, else XLA), `"compiled"`
+      (the kernel, or an error saying why not) or `"xla"`. Under `jit`, `grad`, `vmap`
+      the XLA program always runs. The two agree to rounding (see
+      `jaxflight._ensemble.compiled`).
     """
 
     duration: float = eqx.field(static=True)
@@ -170,6 +176,7 @@ class EnsembleSettings(eqx.Module):
     error_control: bool = eqx.field(default=True, static=True)
     max_refinements: int = eqx.field(default=4, static=True)
     solver: str | None = eqx.field(default=None, static=True)
+    backend: str = eqx.field(default="auto", static=True)
 
     def __check_init__(self):
         def positive(name, value, unit=""):
@@ -205,6 +212,8 @@ class EnsembleSettings(eqx.Module):
             )
         if self.dtype not in DTYPES:
             raise ValueError(f"`dtype` must be one of {DTYPES}, got {self.dtype!r}.")
+        if self.backend not in compiled.BACKENDS:
+            raise ValueError(f"`backend` must be one of {compiled.BACKENDS}, got {self.backend!r}.")
 
     @property
     def tolerances(self) -> tuple[float, float]:
@@ -382,10 +391,21 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     n_samples = xi0.shape[0]
     # Refinement level `level` halves the step `level` times; the history stays on the
     # level-0 grid (every `2^level` times as many steps per segment).
-    n_seg, seg = settings.num_segments, settings.segment_length * 2**level
+    # `level` is a Python int, or a traced int32 for the compiled kernel (one program for
+    # every level: the steps of a segment become a loop with a data-dependent trip count).
+    dynamic = not isinstance(level, int)
+    n_seg = settings.num_segments
+    seg = settings.segment_length * (jnp.left_shift(1, level) if dynamic else 2**level)
     n_steps = n_seg * seg
     rtol, atol = settings.tolerances
     zeros = jnp.zeros(n_samples, real)
+    if dynamic:
+        n_steps = n_steps.astype(real)
+
+    def steps(c):
+        if dynamic:
+            return jax.lax.fori_loop(0, seg, lambda _, ci: step(ci, None)[0], c)
+        return jax.lax.scan(step, c, None, length=seg)[0]
 
     y, const = form.init(params, xi0, dxi0, phi0, pbar0)
     y = jax.tree.map(lambda a: a + jnp.zeros(n_samples, a.dtype), y)
@@ -567,7 +587,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
 
     @jax.checkpoint
     def segment(c, _):
-        c, _ = jax.lax.scan(step, c, None, length=seg)
+        c = steps(c)
         xi, pbar = form.observe(c["y"], const, raw=True)
         s_hist = jnp.where(c["active"], c["n"] * h, jnp.where(c["result"] == 0, s1, c["s_stop"]))
         return c, (s_hist, xi, pbar) if settings.history_every is not None else None
@@ -577,8 +597,7 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
         # tile has stopped (diverged or non-finite samples, e.g. refined groups of them).
         def body(ci):
             c, i = ci
-            c, _ = jax.lax.scan(step, c, None, length=seg)
-            return c, i + 1
+            return steps(c), i + 1
 
         c, _ = jax.lax.while_loop(
             lambda ci: (ci[1] < n_seg) & jnp.any(ci[0]["active"]), body, (carry0, 0)
@@ -742,14 +761,21 @@ def refine_chunk(
     flags those missing the tolerance. This reruns, with the eager path's per-sample
     levels and refinement, every sample whose a-priori level is above 0 or whose error
     ratio exceeds 1, and keeps the others: the result equals an eager `run_chunk` of the
-    same inputs (per sample, bitwise), e.g. for the sharded executor. Arguments as for
-    [`run_chunk`][] (concrete arrays), plus the traced call's `out`.
+    same inputs (per sample, bitwise), e.g. for the sharded executor. Where eager chunks
+    use the compiled kernel (`EnsembleSettings.backend`, CPU), every sample is rerun.
+    Arguments as for [`run_chunk`][] (concrete arrays), plus the traced call's `out`.
     """
     xi0, dxi0_ds, roll_angle0, pbar0 = (jnp.asarray(x) for x in (xi0, dxi0_ds, roll_angle0, pbar0))
-    if not settings.error_control:
-        return out
     params = jax.tree.map(jnp.asarray, params)
     form = form_of(model, params)
+    state = (xi0, dxi0_ds, roll_angle0, pbar0)
+    if _kernel_applies(settings):
+        # Eager chunks run the compiled kernel, whose results agree with the traced XLA
+        # program's only to rounding: rerun every sample, so that the result is still the
+        # eager one bitwise (on CPU the local executor does this work once).
+        return run_chunk(model, params, *state, settings, threads=threads)
+    if not settings.error_control:
+        return out
     levels = _a_priori_levels(form, settings, params, pbar0)
     redo = np.flatnonzero((levels > 0) | ~(np.asarray(out.error_ratio) <= 1.0))
     if len(redo) == 0:
@@ -762,8 +788,68 @@ def refine_chunk(
     return jax.tree.map(jnp.asarray, merged)
 
 
+def _kernel_applies(settings):
+    return settings.backend == "compiled" or (settings.backend == "auto" and compiled.available())
+
+
+def _kernel(form, settings, params, state):
+    """The compiled kernel for this form, settings and input layout, or None (XLA)."""
+    if settings.backend == "xla" or (settings.backend == "auto" and not compiled.available()):
+        return None
+    if settings.backend == "compiled" and not compiled.available():
+        raise compiled.KernelUnavailable(
+            "`backend = 'compiled'` needs a C compiler and the CPU backend "
+            f"(compiler: {compiled.compiler()}, JAX backend: {jax.default_backend()}); use "
+            "backend = 'auto' or 'xla'."
+        )
+    form_dyn, form_static = eqx.partition(form, eqx.is_array)
+    lanes = compiled.LANES
+    # Settings that only steer the driver (tiles, refinement) do not change the kernel.
+    strict = settings.backend == "compiled"
+    settings = dataclasses.replace(settings, tile=None, max_refinements=0, backend="auto")
+
+    def lane(x):
+        shape = () if jnp.ndim(x) == 0 else (lanes,) + jnp.shape(x)[1:]
+        return jax.ShapeDtypeStruct(shape, jnp.result_type(x))
+
+    p16 = jax.tree.map(lane, params)
+    s16 = [lane(x) for x in state]
+    d16 = jax.tree.map(lane, form_dyn)
+    layout = jax.tree.map(lambda a: (a.shape, str(a.dtype)), (d16, p16, s16))
+    try:
+        key = (form_static, settings, jax.tree.structure(layout), tuple(jax.tree.leaves(layout)))
+        hash(key)
+    except TypeError:
+        if strict:
+            raise compiled.KernelUnavailable("the model holds unhashable static data") from None
+        return None
+
+    def trace():
+        def tile(level, dyn, p, *st):
+            f = eqx.combine(dyn, form_static)
+            return _run_tile(f, settings, level, p, *st, early_exit=True)
+
+        args = (jax.ShapeDtypeStruct((), jnp.int32), d16, p16, *s16)
+        closed, out_shape = jax.make_jaxpr(tile, return_shape=True)(*args)
+        per_sample = [False] + [len(a.shape) > 0 for a in jax.tree.leaves(args[1:])]
+        return closed, jax.tree.structure(out_shape), per_sample
+
+    try:
+        k = compiled.kernel(key, trace)
+    except compiled.KernelUnavailable:
+        if strict:
+            raise
+        return None
+    return k, jax.tree.leaves(form_dyn)
+
+
 def _dispatch(form, settings, level, params, state, threads):
     n = state[0].shape[0]
+    found = _kernel(form, settings, params, state)
+    if found is not None:
+        k, form_leaves = found
+        leaves = [np.int32(level), *form_leaves, *jax.tree.leaves(params), *state]
+        return k.run(leaves, n, threads)
     tile = settings.tile or n
     n_tiles = -(-n // tile)
     parts = min(threads, n_tiles)

@@ -53,6 +53,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--method", help="engine method (dop853-phasor, dopri5-phasor, rk4-phasor)")
     p.add_argument(
+        "--backend",
+        choices=("auto", "compiled", "xla"),
+        help="yaw–roll engine backend: the C kernel compiled from the engine's program "
+        "(default where a C compiler is found) or XLA",
+    )
+    p.add_argument(
         "--dt",
         type=float,
         help="engine base step, s of flight (error control still refines it per sample)",
@@ -92,6 +98,8 @@ def _settings(case, args):
     kw = dict(duration=case.run.duration, aoa_limit=case.run.aoa_limit, rtol=rtol, atol=atol)
     if args.method:
         kw["method"] = args.method
+    if getattr(args, "backend", None):
+        kw["backend"] = args.backend
     if args.fixed_step:
         kw["error_control"] = False
     if args.dt is not None:

@@ -1,0 +1,248 @@
+"""The engine's tile function as a C kernel compiled from its own jaxpr (CPU, eager calls).
+
+[`EnsembleSettings`][jaxflight.EnsembleSettings]`.backend` selects it: `"auto"` (default)
+uses it for eager CPU calls when a C compiler is found (`$CC`, else `cc`/`gcc`), `"xla"`
+never, `"compiled"` always (an error naming the cause if it cannot). Under a JAX
+transformation (`jit`, `grad`, `vmap`) the XLA program runs: the kernel has no derivative.
+
+One kernel serves every step level (the level is an argument) of a model form, settings,
+parameter layout and dtype. The C source comes from `_codegen.translate` of the same
+`_run_tile` jaxpr XLA compiles, for one lane group of 16 samples, so the physics, the error
+estimate, the dense maximum, masking and flags are the engine's own. It is compiled with
+`-O1 -ftree-vectorize -march=native -ffp-contract=fast -fno-math-errno -fno-trapping-math` (no fast-math:
+NaN and infinity tests keep their meaning) and kept in `$XDG_CACHE_HOME/jaxflight/kernels`
+(or `$JAXFLIGHT_KERNEL_CACHE`; `JAXFLIGHT_KERNEL_CACHE=off` keeps none), keyed by the
+source and the compiler's identity; a repeated run loads it in milliseconds.
+
+Results agree with the XLA program's to rounding (the compiler contracts multiply-adds
+differently), not bitwise; per sample they depend on nothing but the sample, so they do not
+change with the chunk size, the position in the chunk or the thread count.
+"""
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _codegen
+
+LANES = 16
+CFLAGS = (
+    "-O1",
+    "-ftree-vectorize",
+    "-march=native",
+    "-ffp-contract=fast",
+    "-fno-math-errno",
+    "-fno-trapping-math",
+    "-fPIC",
+    "-shared",
+)
+CACHE_ENV = "JAXFLIGHT_KERNEL_CACHE"
+BACKENDS = ("auto", "xla", "compiled")
+
+_lock = threading.Lock()
+_kernels: dict = {}
+_unsupported: dict = {}
+stats = {"built": 0, "loaded": 0, "translated": 0}
+
+
+class KernelUnavailable(RuntimeError):
+    """The compiled backend cannot run here (no C compiler, an unsupported primitive)."""
+
+
+@functools.cache
+def compiler() -> tuple[str, str] | None:
+    """`(path, version line)` of the C compiler, or None."""
+    for name in [os.environ.get("CC"), "cc", "gcc", "clang"]:
+        if not name:
+            continue
+        path = shutil.which(name)
+        if path is None:
+            continue
+        try:
+            out = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.SubprocessError):
+            continue
+        if out.returncode == 0:
+            return path, (out.stdout.splitlines() or [""])[0]
+    return None
+
+
+def cache_dir() -> Path | None:
+    env = os.environ.get(CACHE_ENV)
+    if env is not None:
+        return None if env.strip().lower() in ("", "0", "off", "none") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "jaxflight" / "kernels"
+
+
+def available() -> bool:
+    """Whether eager CPU chunks can use the compiled kernel on this machine."""
+    return compiler() is not None and jax.default_backend() == "cpu"
+
+
+class Kernel:
+    """A loaded kernel: `run(leaves, n)` on flat input leaves of `n` samples."""
+
+    def __init__(self, lib, in_avals, out_avals, out_tree, per_sample):
+        self._fn = lib.kernel_groups
+        self._fn.restype = None
+        self._fn.argtypes = [ctypes.c_int64, ctypes.c_int64] + [ctypes.c_void_p] * 6
+        self.in_avals = in_avals
+        self.out_avals = out_avals
+        self.out_tree = out_tree
+        self.per_sample = per_sample
+
+    def run(self, leaves, n, threads):
+        groups = -(-n // LANES)
+        pad = groups * LANES - n
+        ins, in_stride = [], []
+        for x, aval, ps in zip(leaves, self.in_avals, self.per_sample):
+            x = np.asarray(x, dtype=aval.dtype)
+            if ps:
+                if pad:
+                    x = np.concatenate([x, np.broadcast_to(x[:1], (pad,) + x.shape[1:])])
+                x = np.ascontiguousarray(x)
+                in_stride.append(x.strides[0] * LANES)
+            else:
+                x = np.ascontiguousarray(x)
+                in_stride.append(0)
+            ins.append(x)
+        outs = [np.empty((groups * LANES,) + tuple(a.shape[1:]), a.dtype) for a in self.out_avals]
+        out_stride = [o.strides[0] * LANES if o.ndim else 0 for o in outs]
+        p_in = (ctypes.c_void_p * len(ins))(*[x.ctypes.data for x in ins])
+        p_out = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        s_in = (ctypes.c_int64 * len(ins))(*in_stride)
+        s_out = (ctypes.c_int64 * len(outs))(*out_stride)
+        n_in, n_out = len(ins), len(outs)
+
+        def part(g0, g1):
+            # ctypes releases the GIL: parts run on all cores at once
+            self._fn(g0, g1, p_in, s_in, n_in, p_out, s_out, n_out)
+
+        parts = max(1, min(threads, groups))
+        bounds = [groups * k // parts for k in range(parts + 1)]
+        if parts == 1:
+            part(0, groups)
+        else:
+            workers = [
+                threading.Thread(target=part, args=(bounds[k], bounds[k + 1]))
+                for k in range(1, parts)
+            ]
+            for w in workers:
+                w.start()
+            part(bounds[0], bounds[1])
+            for w in workers:
+                w.join()
+        return jax.tree.unflatten(self.out_tree, [jnp.asarray(o[:n]) for o in outs])
+
+    def __call__(self, *leaves):
+        """One call of the kernel on whole arrays (no lane groups): outputs as numpy."""
+        ins = [
+            np.require(np.asarray(x, a.dtype), requirements="C")
+            for x, a in zip(leaves, self.in_avals)
+        ]
+        for x, a in zip(ins, self.in_avals):
+            if x.shape != tuple(a.shape):
+                raise ValueError(f"argument of shape {x.shape}, expected {tuple(a.shape)}")
+        outs = [np.empty(a.shape, a.dtype) for a in self.out_avals]
+        p_in = (ctypes.c_void_p * max(1, len(ins)))(*[x.ctypes.data for x in ins])
+        p_out = (ctypes.c_void_p * max(1, len(outs)))(*[o.ctypes.data for o in outs])
+        zeros_in = (ctypes.c_int64 * max(1, len(ins)))()
+        zeros_out = (ctypes.c_int64 * max(1, len(outs)))()
+        self._fn(0, 1, p_in, zeros_in, len(ins), p_out, zeros_out, len(outs))
+        return jax.tree.unflatten(self.out_tree, outs)
+
+
+def compile_function(fn, *args) -> Kernel:
+    """`fn` (traceable, static shapes) translated to C and compiled: a callable on numpy
+    arrays shaped like `args` (for tests of the translation). Raises `KernelUnavailable`."""
+    closed, out_shape = jax.make_jaxpr(fn, return_shape=True)(*args)
+    try:
+        source, _ = _codegen.translate(closed)
+    except _codegen.Unsupported as e:
+        raise KernelUnavailable(str(e)) from e
+    return Kernel(
+        _build(source),
+        [v.aval for v in closed.jaxpr.invars],
+        [v.aval for v in closed.jaxpr.outvars],
+        jax.tree.structure(out_shape),
+        [False] * len(closed.jaxpr.invars),
+    )
+
+
+def _build(source: str) -> ctypes.CDLL:
+    cc = compiler()
+    if cc is None:
+        raise KernelUnavailable("no C compiler found (set $CC, or install gcc)")
+    key = hashlib.sha256((source + "\0" + " ".join(CFLAGS) + "\0" + cc[1]).encode()).hexdigest()
+    where = cache_dir()
+    if where is not None:
+        so = where / f"engine_{key[:32]}.so"
+        if so.exists():
+            try:
+                lib = ctypes.CDLL(str(so))
+                stats["loaded"] += 1
+                return lib
+            except OSError:
+                so.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory(prefix="jaxflight-kernel-") as tmp:
+        c_file = Path(tmp) / "kernel.c"
+        c_file.write_text(source)
+        out = Path(tmp) / "kernel.so"
+        proc = subprocess.run(
+            [cc[0], *CFLAGS, "-o", str(out), str(c_file), "-lm"],
+            capture_output=True,
+            text=True,
+        )
+        if proc.returncode != 0:
+            raise KernelUnavailable(f"the C compiler failed: {proc.stderr.strip()[:2000]}")
+        stats["built"] += 1
+        if where is not None:
+            try:
+                where.mkdir(parents=True, exist_ok=True)
+                fd, tmp_so = tempfile.mkstemp(dir=where, suffix=".so.tmp")
+                os.close(fd)
+                shutil.copyfile(out, tmp_so)
+                os.replace(tmp_so, so)
+                return ctypes.CDLL(str(so))
+            except OSError:
+                pass  # an unwritable cache: use the temporary build
+        # dlopen keeps the mapping after the file is removed
+        return ctypes.CDLL(str(out))
+
+
+def kernel(key, trace) -> Kernel:
+    """The kernel for `key` (hashable), built from `trace()` → (closed jaxpr, out tree,
+    per-sample flags of the inputs) on first use. Raises `KernelUnavailable`."""
+    with _lock:
+        if key in _kernels:
+            return _kernels[key]
+        if key in _unsupported:
+            raise KernelUnavailable(_unsupported[key])
+        try:
+            closed, out_tree, per_sample = trace()
+            source, _ = _codegen.translate(closed)
+            stats["translated"] += 1
+        except _codegen.Unsupported as e:
+            _unsupported[key] = f"the engine's program uses {e}, which the C translation lacks"
+            raise KernelUnavailable(_unsupported[key]) from e
+        lib = _build(source)
+        k = Kernel(
+            lib,
+            [v.aval for v in closed.jaxpr.invars],
+            [v.aval for v in closed.jaxpr.outvars],
+            out_tree,
+            per_sample,
+        )
+        _kernels[key] = k
+        return k
