@@ -198,6 +198,18 @@ def test_one_kernel_serves_every_level(table1_case):
     np.testing.assert_array_equal(out.final_state, out2.final_state)
 
 
+def test_history_agrees_with_xla(table1_case):
+    params, state = _case(table1_case, 12, seed=14)
+    s = engine.EnsembleSettings(duration=2.0, lock_in_window=0.5, history_every=8)
+    c, x = (
+        engine.run_chunk(jf.CoupledYawRoll(), params, *state, dataclasses.replace(s, backend=be))
+        for be in ("compiled", "xla")
+    )
+    np.testing.assert_array_equal(c.history_time, x.history_time)
+    np.testing.assert_allclose(c.history_xi, x.history_xi, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(c.history_roll_rate, x.history_roll_rate, rtol=1e-10, atol=1e-13)
+
+
 def test_backend_is_checked_and_a_missing_compiler_reported(table1_case, monkeypatch):
     with pytest.raises(ValueError, match="backend"):
         engine.EnsembleSettings(duration=1.0, backend="gpu")

@@ -442,6 +442,7 @@ class Translator:
         return self.closed(p["jaxpr"], ins)
 
     p_remat = p_checkpoint
+    p_remat2 = p_checkpoint
 
     def p_custom_jvp_call(self, ins, p, avals):
         return self.closed(p["call_jaxpr"], ins)
@@ -1218,6 +1219,8 @@ def _assign_offsets(g):
     return sizes
 
 
+_STACK_BYTES = 1 << 20
+_SIZEOF = {"double": 8, "float": 4, "uint8_t": 1, "int32_t": 4, "int64_t": 8, "uint32_t": 4}
 _CTYPE_OF = {
     "D": "double",
     "F": "float",
@@ -1290,8 +1293,13 @@ def translate(closed_jaxpr, name="kernel"):
     by_id = {str(id(st)): st for st in g.storages}
     body = "\n".join(g.lines)
     body = re.sub(r"@(\d+)@\+", lambda m: f"{by_id[m.group(1)].offset}+", body)
+    ctypes_ = {a: g.bool_ctype if a == "B" else _CTYPE_OF[a] for a in sizes}
+    total = sum(n * _SIZEOF[ctypes_[a]] for a, n in sizes.items())
+    # Arenas beyond `_STACK_BYTES` (long histories) are per-thread statics, not stack arrays:
+    # a thread's stack may be a few MiB.
+    where = "static __thread " if total > _STACK_BYTES else ""
     decl = [
-        f"  {g.bool_ctype if a == 'B' else _CTYPE_OF[a]} {a}[{n}] __attribute__((aligned(64)));"
+        f"  {where}{ctypes_[a]} {a}[{n}] __attribute__((aligned(64)));"
         for a, n in sorted(sizes.items())
     ]
     src = [
@@ -1315,5 +1323,5 @@ def translate(closed_jaxpr, name="kernel"):
         "  }",
         "}",
     ]
-    stats = {"equations_lines": len(g.lines), "arena_bytes": {a: n for a, n in sizes.items()}}
+    stats = {"lines": len(g.lines), "arena_bytes": total}
     return "\n".join(src) + "\n", stats

@@ -23,6 +23,7 @@ import ctypes
 import functools
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -33,9 +34,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kept_programs import _cpu_flags
 from . import _codegen
 
-LANES = 16
+
+def has_avx512() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return any(line.startswith("flags") and " avx512f" in line for line in f)
+    except OSError:
+        return False
+
+
+#: Bytes of one SIMD register: a lane group is one register of samples (8 float64 or 16
+#: float32 with AVX-512). Measured on resonance-mc (one thread, float64): 8 samples per group
+#: 15,100–17,500 trajectories/s, 16 samples 11,700–12,900 (temporaries spill), 4 samples
+#: 10,900; float32 16 samples 42,000–45,500, 8 samples 34,000.
+VECTOR_BYTES = 64 if has_avx512() else 32
+
+
+def lanes(dtype) -> int:
+    """Samples per lane group of a kernel in `dtype` (one vector register of them)."""
+    return max(1, VECTOR_BYTES // np.dtype(dtype).itemsize)
+
+
 CFLAGS = (
     "-O1",
     "-ftree-vectorize",
@@ -93,7 +115,7 @@ def available() -> bool:
 class Kernel:
     """A loaded kernel: `run(leaves, n)` on flat input leaves of `n` samples."""
 
-    def __init__(self, lib, in_avals, out_avals, out_tree, per_sample):
+    def __init__(self, lib, in_avals, out_avals, out_tree, per_sample, lanes=1):
         self._fn = lib.kernel_groups
         self._fn.restype = None
         self._fn.argtypes = [ctypes.c_int64, ctypes.c_int64] + [ctypes.c_void_p] * 6
@@ -101,10 +123,12 @@ class Kernel:
         self.out_avals = out_avals
         self.out_tree = out_tree
         self.per_sample = per_sample
+        self.lanes = lanes
 
     def run(self, leaves, n, threads):
-        groups = -(-n // LANES)
-        pad = groups * LANES - n
+        L = self.lanes
+        groups = -(-n // L)
+        pad = groups * L - n
         ins, in_stride = [], []
         for x, aval, ps in zip(leaves, self.in_avals, self.per_sample):
             x = np.asarray(x, dtype=aval.dtype)
@@ -112,13 +136,13 @@ class Kernel:
                 if pad:
                     x = np.concatenate([x, np.broadcast_to(x[:1], (pad,) + x.shape[1:])])
                 x = np.ascontiguousarray(x)
-                in_stride.append(x.strides[0] * LANES)
+                in_stride.append(x.strides[0] * L)
             else:
                 x = np.ascontiguousarray(x)
                 in_stride.append(0)
             ins.append(x)
-        outs = [np.empty((groups * LANES,) + tuple(a.shape[1:]), a.dtype) for a in self.out_avals]
-        out_stride = [o.strides[0] * LANES if o.ndim else 0 for o in outs]
+        outs = [np.empty((groups * L,) + tuple(a.shape[1:]), a.dtype) for a in self.out_avals]
+        out_stride = [o.strides[0] * L if o.ndim else 0 for o in outs]
         p_in = (ctypes.c_void_p * len(ins))(*[x.ctypes.data for x in ins])
         p_out = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
         s_in = (ctypes.c_int64 * len(ins))(*in_stride)
@@ -184,7 +208,10 @@ def _build(source: str) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise KernelUnavailable("no C compiler found (set $CC, or install gcc)")
-    key = hashlib.sha256((source + "\0" + " ".join(CFLAGS) + "\0" + cc[1]).encode()).hexdigest()
+    # `-march=native`: the CPU's features are part of the key (a shared cache directory
+    # must not hand one machine's kernel to another)
+    ident = "\0".join([source, " ".join(CFLAGS), cc[1], _cpu_flags(), platform.machine()])
+    key = hashlib.sha256(ident.encode()).hexdigest()
     where = cache_dir()
     if where is not None:
         so = where / f"engine_{key[:32]}.so"
@@ -221,7 +248,7 @@ def _build(source: str) -> ctypes.CDLL:
         return ctypes.CDLL(str(out))
 
 
-def kernel(key, trace) -> Kernel:
+def kernel(key, trace, lanes) -> Kernel:
     """The kernel for `key` (hashable), built from `trace()` → (closed jaxpr, out tree,
     per-sample flags of the inputs) on first use. Raises `KernelUnavailable`."""
     with _lock:
@@ -243,6 +270,7 @@ def kernel(key, trace) -> Kernel:
             [v.aval for v in closed.jaxpr.outvars],
             out_tree,
             per_sample,
+            lanes,
         )
         _kernels[key] = k
         return k

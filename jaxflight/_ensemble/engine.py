@@ -82,20 +82,12 @@ _TRACES = {"run_chunk": 0}
 _LOCK = threading.Lock()
 
 
-def _has_avx512() -> bool:
-    try:
-        with open("/proc/cpuinfo") as f:
-            return any(line.startswith("flags") and " avx512f" in line for line in f)
-    except OSError:
-        return False
-
-
 #: XLA compiler options for the engine's computations: 512-bit vectors on CPUs with AVX-512
 #: (XLA-CPU prefers 256-bit by default). Measured 1.7× faster on the resonance-mc step
 #: (22,600 vs 13,300 trajectories/s per thread, docs/ensemble-engine.md); the states are
 #: bitwise unchanged and max |ξ| agrees to an ulp (tested). Callers that `jit` around
 #: [`run_chunk`][] pass these to their own `jax.jit(..., compiler_options=...)`.
-COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512} if _has_avx512() else {}
+COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512} if compiled.has_avx512() else {}
 
 
 def trace_count() -> int:
@@ -803,7 +795,7 @@ def _kernel(form, settings, params, state):
             "backend = 'auto' or 'xla'."
         )
     form_dyn, form_static = eqx.partition(form, eqx.is_array)
-    lanes = compiled.LANES
+    lanes = compiled.lanes(settings.dtype)
     # Settings that only steer the driver (tiles, refinement) do not change the kernel.
     strict = settings.backend == "compiled"
     settings = dataclasses.replace(settings, tile=None, max_refinements=0, backend="auto")
@@ -835,7 +827,7 @@ def _kernel(form, settings, params, state):
         return closed, jax.tree.structure(out_shape), per_sample
 
     try:
-        k = compiled.kernel(key, trace)
+        k = compiled.kernel(key, trace, lanes)
     except compiled.KernelUnavailable:
         if strict:
             raise
