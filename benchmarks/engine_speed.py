@@ -11,7 +11,8 @@ repetition), median of `--reps` (≥ 5) repetitions, warm-up (compilation) exclu
 and float32:
 
 - `jaxflight`: `jf.run_chunk` at its defaults (error control on: a-priori step level,
-  refinement, flags; all cores).
+  refinement, flags; all cores; the compiled backend where a C compiler is found);
+- `jaxflight_xla`: the same with `backend = "xla"` (the XLA program);
 - `numba_soa`: the same method written for speed (`_numba_soa.py`): DOP853 fixed steps at
   the step level jaxflight's error control chose for each sample (read from its
   `step_level` output; samples grouped by level), the same engine state (ξ, μ, the roll

@@ -15,8 +15,10 @@ its accuracy on `--accuracy` samples against `scipy.integrate.solve_ivp` (DOP853
 mismatches, max |Δ max α_T| (rad) and max relative Δ of the final roll rate over the
 samples both call successful; the old default (fixed 0.08 s step, no error control)
 the same way; on resonance-mc also the old engine at the step that the new default uses
-(equal accuracy); numba adaptive Dormand–Prince 5(4) per trajectory (`resonance_mc.py`,
-coupled model, phasor state, all cores) and the scipy loop (DOP853 at the case's rtol
+(equal accuracy); the new default on the XLA backend (`new_default_xla`; the old rows run on
+XLA as they did before the compiled backend existed); numba adaptive Dormand–Prince 5(4)
+per trajectory (`resonance_mc.py`: the coupled cases with the phasor state, the shell's
+linear model on ξ and μ at constant spin; all cores) and the scipy loop (DOP853 at the case's rtol
 1e-8, atol 1e-10, numpy right-hand side), per trajectory, extrapolated.
 
 Run: `python benchmarks/error_control.py [--quick]`. Writes
@@ -24,6 +26,7 @@ Run: `python benchmarks/error_control.py [--quick]`. Writes
 """
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -89,7 +92,7 @@ def scipy_loop(raw, samples, duration, n):
     return (time.perf_counter() - t) / n
 
 
-def numba_adaptive(params, samples, duration, aoa_limit):
+def numba_adaptive(params, samples, duration, aoa_limit, linear=False):
     import resonance_mc as rb
 
     p = rb.param_vector(params)
@@ -101,6 +104,15 @@ def numba_adaptive(params, samples, duration, aoa_limit):
     xi0, dxi0, phi0, pb0 = (np.asarray(x) for x in samples)
     mu0 = np.asarray(jf.rate_from_xi_rate(xi0, dxi0, np.exp(1j * phi0), params))
     args = (p, da, rb._DP_B, rb._DP_E, s1, 1e-8, 1e-10, aoa_limit**2, 50_000_000)
+    if linear:  # constant spin, no orientation terms: ξ and μ only
+        assert not np.any(p[[14, 15]]), "the linear baseline has no trim"
+        p = p.copy()
+        p[[6, 7, 10]] = 0.0  # the linear model has no Maple–Synge cubics
+        args = (p,) + args[1:]
+        rb.nb_adaptive_linear(xi0[:2], mu0[:2], pb0[:2], *args)  # compile
+        t = time.perf_counter()
+        r = rb.nb_adaptive_linear(xi0, mu0, pb0, *args)
+        return len(xi0) / (time.perf_counter() - t), float(np.mean(r[2]))
     rb.nb_adaptive(xi0[:2], mu0[:2], phi0[:2], pb0[:2], *args)  # compile
     t = time.perf_counter()
     r = rb.nb_adaptive(xi0, mu0, phi0, pb0, *args)
@@ -113,7 +125,10 @@ def run_case(name, n_time, n_acc, n_scipy, n_numba):
     params = jf.load_case(CASE_DIR / file).config.nondimensional()
     model = MODELS[raw.model]
     new = engine.EnsembleSettings(duration=duration, aoa_limit=raw.aoa_limit)
-    old = engine.EnsembleSettings(duration=duration, aoa_limit=raw.aoa_limit, error_control=False)
+    # The previous default (fixed 0.08 s step) as it ran: on XLA (the compiled backend is new).
+    old = engine.EnsembleSettings(
+        duration=duration, aoa_limit=raw.aoa_limit, error_control=False, backend="xla"
+    )
     rec = dict(duration_s=duration, model=raw.model)
 
     acc = modal_samples(raw, n_acc, seed=1, k1=k1, pbar0=pbar0)
@@ -122,7 +137,12 @@ def run_case(name, n_time, n_acc, n_scipy, n_numba):
     rec["reference_s_per_sample"] = (time.perf_counter() - t) / n_acc
     big = modal_samples(raw, n_time, seed=2, k1=k1, pbar0=pbar0)
 
-    for label, st in (("new_default", new), ("old_default", old)):
+    rows = (
+        ("new_default", new),
+        ("new_default_xla", dataclasses.replace(new, backend="xla")),
+        ("old_default", old),
+    )
+    for label, st in rows:
         out_acc = engine.run_chunk(model, params, *acc, st)
         out, wall = timed(lambda st=st: engine.run_chunk(model, params, *big, st))
         rec[label] = dict(
@@ -140,7 +160,7 @@ def run_case(name, n_time, n_acc, n_scipy, n_numba):
         )
         dt = engine.DEFAULT_DT["dop853-phasor"] / 2**level
         eq = engine.EnsembleSettings(
-            duration=duration, aoa_limit=raw.aoa_limit, error_control=False, dt=dt
+            duration=duration, aoa_limit=raw.aoa_limit, error_control=False, dt=dt, backend="xla"
         )
         out_acc = engine.run_chunk(model, params, *acc, eq)
         out, wall = timed(lambda: engine.run_chunk(model, params, *big, eq))
@@ -151,9 +171,13 @@ def run_case(name, n_time, n_acc, n_scipy, n_numba):
         s_per_traj=scipy_loop(raw, big, duration, n_scipy), samples=n_scipy, rtol=1e-8
     )
     rec["scipy_loop"]["traj_per_s"] = 1 / rec["scipy_loop"]["s_per_traj"]
-    if raw.model == "coupled":
+    if raw.model in ("coupled", "linear"):
         tps, steps = numba_adaptive(
-            params, tuple(x[:n_numba] for x in big), duration, raw.aoa_limit
+            params,
+            tuple(x[:n_numba] for x in big),
+            duration,
+            raw.aoa_limit,
+            linear=raw.model == "linear",
         )
         rec["numba_adaptive_dopri5"] = dict(traj_per_s=tps, mean_steps=steps, samples=n_numba)
     rec["speedup_vs_scipy"] = rec["new_default"]["traj_per_s"] / rec["scipy_loop"]["traj_per_s"]
@@ -174,7 +198,7 @@ def write(rec, out_dir, quick):
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, c in rec["cases"].items():
-        for label in ("new_default", "old_default", "old_engine_equal_step"):
+        for label in ("new_default", "new_default_xla", "old_default", "old_engine_equal_step"):
             if label not in c:
                 continue
             a = c[label]["accuracy"]

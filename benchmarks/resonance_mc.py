@@ -265,6 +265,64 @@ def nb_adaptive(xi0, mu0, phi0, pb0, P, A, B, E, s1, rtol, atol, lim2, maxsteps)
     return out_xi, out_pb, out_res, out_steps
 
 
+@numba.njit(cache=True, parallel=True)
+def nb_adaptive_linear(xi0, mu0, pb0, P, A, B, E, s1, rtol, atol, lim2, maxsteps):
+    """Adaptive Dormand–Prince 5(4) per trajectory for the linear model at constant spin
+    (no trim, no Maple–Synge terms: the roll orientation cannot act, so only ξ and μ are
+    integrated and a spinning shell's step follows its yaw modes), FSAL, I controller."""
+    n = xi0.shape[0]
+    out_xi = np.empty(n, np.complex128)
+    out_res = np.zeros(n, np.int64)
+    out_steps = np.zeros(n, np.int64)
+    one = 1.0 + 0.0j
+    for j in numba.prange(n):
+        y = np.empty(4)
+        y[0], y[1], y[2], y[3] = xi0[j].real, xi0[j].imag, mu0[j].real, mu0[j].imag
+        pb = pb0[j]
+        K = np.empty((7, 4))
+        s, h = 0.0, 10.0
+
+        def f(yy, kk, i):
+            a, b_, _, _, _ = nb_rhs(yy[0] + 1j * yy[1], yy[2] + 1j * yy[3], one, pb, P)
+            kk[i, 0], kk[i, 1], kk[i, 2], kk[i, 3] = a.real, a.imag, b_.real, b_.imag
+
+        f(y, K, 0)
+        yt = np.empty(4)
+        steps = 0
+        while s < s1 and steps < maxsteps:
+            h = min(h, s1 - s)
+            for i in range(1, 7):
+                for c in range(4):
+                    acc = 0.0
+                    for q in range(i):
+                        acc += A[i, q] * K[q, c]
+                    yt[c] = y[c] + h * acc
+                f(yt, K, i)
+            err = 0.0
+            for c in range(4):
+                e = 0.0
+                for q in range(7):
+                    e += E[q] * K[q, c]
+                sc = atol + rtol * max(abs(y[c]), abs(yt[c]))
+                err += (h * e / sc) ** 2
+            err = math.sqrt(err / 4)
+            steps += 1
+            if err <= 1.0:
+                s += h
+                for c in range(4):
+                    y[c] = yt[c]
+                for c in range(4):
+                    K[0, c] = K[6, c]
+                if y[0] ** 2 + y[1] ** 2 > lim2:
+                    out_res[j] = 1
+                    break
+            fac = 0.9 * (max(err, 1e-10)) ** -0.2
+            h *= min(5.0, max(0.2, fac))
+        out_xi[j] = y[0] + 1j * y[1]
+        out_steps[j] = steps
+    return out_xi, out_res, out_steps
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sample counts (< 2 min)")
