@@ -806,7 +806,8 @@ def _kernel(form, settings, params, state):
 
     p16 = jax.tree.map(lane, params)
     s16 = [lane(x) for x in state]
-    d16 = jax.tree.map(lane, form_dyn)
+    # arrays held by the model form are shared by every sample (not lane-shaped)
+    d16 = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), form_dyn)
     layout = jax.tree.map(lambda a: (a.shape, str(a.dtype)), (d16, p16, s16))
     try:
         key = (form_static, settings, jax.tree.structure(layout), tuple(jax.tree.leaves(layout)))
@@ -823,7 +824,8 @@ def _kernel(form, settings, params, state):
 
         args = (jax.ShapeDtypeStruct((), jnp.int32), d16, p16, *s16)
         closed, out_shape = jax.make_jaxpr(tile, return_shape=True)(*args)
-        per_sample = [False] + [len(a.shape) > 0 for a in jax.tree.leaves(args[1:])]
+        shared = [False] * (1 + len(jax.tree.leaves(d16)))
+        per_sample = shared + [len(a.shape) > 0 for a in jax.tree.leaves((p16, *s16))]
         return closed, jax.tree.structure(out_shape), per_sample
 
     try:
