@@ -71,3 +71,22 @@ def test_summary_reports_tolerance_and_refinement(tmp_path, capsys):
     assert info["samples_shorter_step"] == int((ds["step_level"] > 0).sum())
     assert info["samples_refined"] == int((ds["refinements"] > 0).sum())
     assert float(ds["error_ratio"].max()) == q["1.0"]
+
+
+def test_backend_option_reaches_the_engine_settings(tmp_path):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    mc_cli.add_parser(parser.add_subparsers())
+    case = jf.load_case(_case(tmp_path))
+    for backend in ("xla", "compiled", "auto"):
+        args = parser.parse_args(
+            ["mc", "x", "--samples", "4", "--seed", "0", "--out", "r.nc", "--backend", backend]
+        )
+        assert mc_cli._settings(case, args).backend == backend
+    args = parser.parse_args(["mc", "x", "--samples", "4", "--seed", "0", "--out", "r.nc"])
+    assert mc_cli._settings(case, args).backend == "auto"
+    with pytest.raises(SystemExit):
+        parser.parse_args(
+            ["mc", "x", "--samples", "4", "--seed", "0", "--out", "r.nc", "--backend", "gpu"]
+        )
