@@ -226,3 +226,19 @@ def test_backend_is_checked_and_a_missing_compiler_reported(table1_case, monkeyp
     # `auto` without a compiler is the XLA program (same results, bitwise).
     auto = engine.run_chunk(jf.CoupledYawRoll(), params, *state, s)
     np.testing.assert_array_equal(auto.final_state, xla.final_state)
+
+
+def test_a_failing_compiler_falls_back_or_is_reported(table1_case, monkeypatch):
+    params, state = _case(table1_case, 4, seed=15)
+    s = engine.EnsembleSettings(duration=0.37, dt=0.05, error_control=False)
+    xla = engine.run_chunk(
+        jf.CoupledYawRoll(), params, *state, dataclasses.replace(s, backend="xla")
+    )
+    monkeypatch.setattr(compiled, "compiler", lambda: ("/bin/false", "false 1.0"))
+    monkeypatch.setattr(compiled, "cache_dir", lambda: None)
+    with pytest.raises(compiled.KernelUnavailable, match="compiler failed"):
+        engine.run_chunk(
+            jf.CoupledYawRoll(), params, *state, dataclasses.replace(s, backend="compiled")
+        )
+    auto = engine.run_chunk(jf.CoupledYawRoll(), params, *state, s)
+    np.testing.assert_array_equal(auto.final_state, xla.final_state)

@@ -230,6 +230,7 @@ def _build(source: str) -> ctypes.CDLL:
             [cc[0], *CFLAGS, "-o", str(out), str(c_file), "-lm"],
             capture_output=True,
             text=True,
+            timeout=900,
         )
         if proc.returncode != 0:
             raise KernelUnavailable(f"the C compiler failed: {proc.stderr.strip()[:2000]}")
@@ -263,7 +264,15 @@ def kernel(key, trace, lanes) -> Kernel:
         except _codegen.Unsupported as e:
             _unsupported[key] = f"the engine's program uses {e}, which the C translation lacks"
             raise KernelUnavailable(_unsupported[key]) from e
-        lib = _build(source)
+        try:
+            lib = _build(source)
+        except (OSError, subprocess.SubprocessError) as e:
+            # no temporary directory, a compiler that cannot run or hangs: XLA instead
+            _unsupported[key] = f"building the kernel failed: {type(e).__name__}: {e}"
+            raise KernelUnavailable(_unsupported[key]) from e
+        except KernelUnavailable as e:
+            _unsupported[key] = str(e)
+            raise
         k = Kernel(
             lib,
             [v.aval for v in closed.jaxpr.invars],
