@@ -22,6 +22,7 @@ change with the chunk size, the position in the chunk or the thread count.
 import ctypes
 import functools
 import hashlib
+import logging
 import os
 import platform
 import shutil
@@ -74,6 +75,8 @@ BACKENDS = ("auto", "xla", "compiled")
 _lock = threading.Lock()
 _kernels: dict = {}
 _unsupported: dict = {}
+_noted: set = set()
+_log = logging.getLogger(__name__)
 stats = {"built": 0, "loaded": 0, "translated": 0}
 
 
@@ -97,6 +100,16 @@ def compiler() -> tuple[str, str] | None:
         if out.returncode == 0:
             return path, (out.stdout.splitlines() or [""])[0]
     return None
+
+
+def note_fallback(reason: str) -> None:
+    """Log, once per reason, that `backend = "auto"` runs the XLA program instead (the
+    results are as valid; only slower)."""
+    with _lock:
+        if reason in _noted:
+            return
+        _noted.add(reason)
+    _log.info("jaxflight: compiled engine backend not used (%s): running the XLA program.", reason)
 
 
 def cache_dir() -> Path | None:

@@ -786,7 +786,12 @@ def _kernel_applies(settings):
 
 def _kernel(form, settings, params, state):
     """The compiled kernel for this form, settings and input layout, or None (XLA)."""
-    if settings.backend == "xla" or (settings.backend == "auto" and not compiled.available()):
+    if settings.backend == "xla":
+        return None
+    if settings.backend == "auto" and not compiled.available():
+        compiled.note_fallback(
+            f"no C compiler found (JAX backend {jax.default_backend()}); set $CC or install gcc"
+        )
         return None
     if settings.backend == "compiled" and not compiled.available():
         raise compiled.KernelUnavailable(
@@ -830,9 +835,10 @@ def _kernel(form, settings, params, state):
 
     try:
         k = compiled.kernel(key, trace, lanes)
-    except compiled.KernelUnavailable:
+    except compiled.KernelUnavailable as e:
         if strict:
             raise
+        compiled.note_fallback(str(e))
         return None
     return k, jax.tree.leaves(form_dyn)
 
