@@ -63,6 +63,8 @@ def _structure(a, b):
         jnp.broadcast_to(a[:, None], (a.shape[0], 4)).reshape(-1),
         jnp.sum(m, axis=0),
         jnp.max(m, axis=1),
+        a * m,  # lax broadcasts the size-1 dimension of (1, n) against (3, n)
+        jnp.where(a > 0.5, m, -m) / (1.0 + b),
     )
 
 

@@ -64,7 +64,9 @@ def _mc(tmp: Path):
     # The recording is of the fixed-step engine (before error control existed): the model
     # contract must leave it unchanged; error control is tested against references elsewhere.
     argv = ["mc", str(CASES / "resonance_mc.toml"), "--samples", "8", "--seed", "7"]
-    argv.append("--fixed-step")
+    # On the XLA backend, as recorded: the compiled kernel agrees with it to rounding only
+    # (2e-12 relative in a final angle here; tests/test_compiled_kernel.py compares them).
+    argv += ["--fixed-step", "--backend", "xla"]
     code, summary = _cli_json([*argv, "--out", str(out), "--no-progress", "--json"])
     with xr.open_dataset(out) as ds:
         per_sample = {k: np.asarray(v.values).tolist() for k, v in ds.data_vars.items()}

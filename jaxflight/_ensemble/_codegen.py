@@ -423,12 +423,25 @@ class Translator:
         name = eqn.primitive.name
         p = eqn.params
         avals = [v.aval for v in eqn.outvars]
+        if name in _ELEMENTWISE and avals:
+            # lax broadcasts size-1 dimensions of elementwise operands ((1, n) with (m, n))
+            ins = [self._fit(a, tuple(avals[0].shape)) for a in ins]
         method = getattr(self, "p_" + name, None)
         if method is not None:
             return method(ins, p, avals)
         if name in _UNARY or name in _BINARY:
             return self.elementwise(name, ins, avals[0])
         raise Unsupported(f"primitive `{name}`")
+
+    def _fit(self, v, shape):
+        """`v` as an operand of an elementwise result of `shape` (numpy broadcasting)."""
+        if v.size == math.prod(shape) or v.size == 1 or v.lit is not None or v.bcast:
+            return v
+        rank = len(shape)
+        src = _flat_index(v.shape).reshape((1,) * (rank - len(v.shape)) + tuple(v.shape))
+        out = self.g.new(shape, v.dtype, arena=True)
+        self.g.copy_map(out, v, np.broadcast_to(src, shape))
+        return out
 
     # -- calls (inlined) --
     def p_jit(self, ins, p, avals):
@@ -1142,6 +1155,9 @@ _FUSABLE = (
         "copy_p",
     }
 )
+
+
+_ELEMENTWISE = _FUSABLE - {"reshape", "squeeze", "expand_dims", "copy", "copy_p"}
 
 
 def _fusable(eqn):
