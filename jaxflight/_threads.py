@@ -44,19 +44,22 @@ def signature(args: Any) -> Hashable:
     return treedef, tuple((x.shape, x.dtype) if hasattr(x, "shape") else x for x in leaves)
 
 
-def map_in_threads(fn: Callable[..., Any], parts: Sequence[tuple], program: Any = None) -> list:
+def map_in_threads(
+    fn: Callable[..., Any], parts: Sequence[tuple], program: Any = None, *, compiles: bool = True
+) -> list:
     """`[fn(*p) for p in parts]`, the parts run concurrently, one thread each.
 
     `fn` should return computed values (block until ready), so that the threads overlap
     the computation itself. `program`: the arguments that determine the compiled program
     the parts share (every part the same shapes; see `signature`). The first call for a
     program runs its first part alone, so that concurrent threads do not compile it twice
-    (also when its signature cannot be hashed).
+    (also when its signature cannot be hashed). `compiles=False`: `fn` compiles nothing
+    (an already built kernel); every part runs concurrently from the start.
     """
     sig = signature(program)
     try:
         with _LOCK:
-            first = sig not in _WARM
+            first = compiles and sig not in _WARM
     except TypeError:  # an unhashable leaf
         first, sig = True, None
     outs = {}

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._kept_programs import _cpu_flags
+from .._threads import map_in_threads
 from . import _codegen
 
 
@@ -168,18 +169,7 @@ class Kernel:
 
         parts = max(1, min(threads, groups))
         bounds = [groups * k // parts for k in range(parts + 1)]
-        if parts == 1:
-            part(0, groups)
-        else:
-            workers = [
-                threading.Thread(target=part, args=(bounds[k], bounds[k + 1]))
-                for k in range(1, parts)
-            ]
-            for w in workers:
-                w.start()
-            part(bounds[0], bounds[1])
-            for w in workers:
-                w.join()
+        map_in_threads(part, list(zip(bounds[:-1], bounds[1:])), compiles=False)
         return jax.tree.unflatten(self.out_tree, [jnp.asarray(o[:n]) for o in outs])
 
     def __call__(self, *leaves):
