@@ -62,6 +62,7 @@ sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
 import jaxflight as jf  # noqa: E402
+from jaxflight._threads import default_threads  # noqa: E402
 from tests.reference_flight import CASES as CASE_DIR, isa  # noqa: E402
 
 ELEVATION = math.radians(70.0)
@@ -286,6 +287,41 @@ def numba_soa(case, s, solver, rtol, atol, lanes=8):
     return run
 
 
+def engine_inputs(case, s, n):
+    """Per-shot parameters and initial states of the first `n` draws for
+    `jaxflight.run_model_chunk` (the contract engine `jaxflight mc` runs)."""
+    model = jf.MODELS["six_dof"]()
+    config0 = case.config
+    launch0 = eqx.tree_at(lambda la: la.yaw_rate, case.initial, (0.0, YAW_RATE))
+
+    def one(v0, elevation, wind_z, kcd, kcma):
+        aero = config0.aero
+        aero = eqx.tree_at(
+            lambda a: (a.CD.values, a.Cma.values),
+            aero,
+            (kcd * aero.CD.values, kcma * aero.Cma.values),
+        )
+        config = eqx.tree_at(
+            lambda c: (c.aero, c.wind), config0, (aero, jnp.stack([0.0, 0.0, wind_z]))
+        )
+        p = model.parameters(config)
+        la = eqx.tree_at(lambda la: (la.muzzle_velocity, la.elevation), launch0, (v0, elevation))
+        return p, model.init(p, la)
+
+    keys = ("v0", "elevation", "wind_z", "cd_factor", "cma_factor")
+    return model, jax.vmap(one)(*(jnp.asarray(s[k][:n]) for k in keys))
+
+
+def engine_row(model, params, y0, solver, tol, backend):
+    """`run_model_chunk` first call (compilation or kernel build included) and warm."""
+    settings = jf.EnsembleSettings(
+        duration=DURATION, solver=solver, rtol=tol, atol=tol, backend=backend
+    )
+    _, first = timed(lambda: jf.run_model_chunk(model, params, y0, settings))
+    out, warm = timed(lambda: jf.run_model_chunk(model, params, y0, settings))
+    return out, first, warm
+
+
 def timed(f, *a):
     t = time.perf_counter()
     out = jax.block_until_ready(f(*a))
@@ -306,6 +342,9 @@ def main():
     ap.add_argument("--rtol", type=float, default=1e-8, help="rtol = atol of the rows")
     ap.add_argument("--baseline-shots", type=int, default=64, help="shots of jaxflight_tsit5")
     ap.add_argument("--numba-shots", type=int, default=None, help="numba shots (all)")
+    ap.add_argument(
+        "--engine-shots", type=int, default=None, help="run_model_chunk shots (256; quick 64)"
+    )
     ap.add_argument("--threads", type=int, default=2, help="numba threads")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
     args = ap.parse_args()
@@ -355,6 +394,26 @@ def main():
         drift_mean=float(np.mean(drift)),
         drift_std=float(np.std(drift)),
     )
+    # The contract engine (`jaxflight mc`): diffrax on XLA (default) and the lockstep C
+    # kernel (backend "compiled"), on the first `--engine-shots` shots.
+    n_eng = min(args.engine_shots or (64 if q else 256), n)
+    model, (p_e, y_e) = engine_inputs(case, s, n_eng)
+    for name, backend in (("engine_xla", "auto"), ("engine_compiled", "compiled")):
+        o, first_e, warm_e = engine_row(model, p_e, y_e, args.solver, tol, backend)
+        rec[name] = dict(
+            method=f"run_model_chunk, backend {backend!r}, {args.solver}, rtol {tol:g}; "
+            f"{n_eng} shots, {default_threads()} threads",
+            first_call_s=first_e,
+            warm_s=warm_e,
+            shots_per_s=n_eng / warm_e,
+            failed=int(np.sum(np.asarray(o.result) != 0)),
+            vs_jaxflight_max_abs_range_m=float(
+                np.max(np.abs(np.asarray(o.summaries["range"]) - rng_[:n_eng]))
+            ),
+            vs_jaxflight_max_abs_drift_m=float(
+                np.max(np.abs(np.asarray(o.summaries["drift"]) - drift[:n_eng]))
+            ),
+        )
     # numba SoA: the same method (first call compiles or loads the cache).
     s_nb = {k: v[:n_nb] for k, v in s.items()}
     run_nb = numba_soa(case, s_nb, args.solver, tol, tol)
@@ -501,6 +560,15 @@ def write(rec, out_dir):
         f"|Δ drift| {nb['vs_jaxflight_max_abs_drift_m']:.2e} m, |Δ tof| "
         f"{nb['vs_jaxflight_max_abs_tof_s']:.2e} s, |Δ steps| {nb['vs_jaxflight_max_abs_steps']}; "
         f"failed {nb['failed']}; first call {nb['first_call_s']:.0f} s.",
+        *[
+            f"{name} ({rec[name]['method']}): {rec[name]['shots_per_s']:.1f} shots/s warm "
+            f"({rec[name]['shots_per_s'] / nb['shots_per_s']:.2f}× numba_soa), first call "
+            f"{rec[name]['first_call_s']:.1f} s, failed {rec[name]['failed']}; vs jaxflight per "
+            f"shot max |Δ range| {rec[name]['vs_jaxflight_max_abs_range_m']:.1e} m, |Δ drift| "
+            f"{rec[name]['vs_jaxflight_max_abs_drift_m']:.1e} m."
+            for name in ("engine_xla", "engine_compiled")
+            if name in rec
+        ],
         f"Firing table ({rec['firing_table']['settings']}): {rec['firing_table']['elevations']} "
         f"elevations in {rec['firing_table']['warm_s']:.2f} s warm (first call "
         f"{rec['firing_table']['first_call_s']:.1f} s). Total {rec['total_s']:.0f} s.",

@@ -81,6 +81,33 @@ def _control(a, n):
     return c, ys, r, rr, w, k, j + b
 
 
+def _lookups(a, b, tables, j):
+    """Table lookups under `vmap` (gathers with batching dimensions), total-order searches,
+    scatters, and a scatter into a loop carry (written in place)."""
+    xp = jnp.linspace(0.0, 1.0, 9).astype(a.dtype)
+
+    def put_row(row, i, v):
+        return row.at[i].set(v)
+
+    def body(c):
+        k, t = c
+        return k + 1, jax.vmap(put_row)(t, (j + k) % 9, a * k.astype(a.dtype))
+
+    _, looped = jax.lax.while_loop(lambda c: c[0] < 4, body, (0, tables))
+    return (
+        jnp.interp(a, xp, jnp.cos(xp)),
+        jax.vmap(lambda x, t: jnp.interp(x, xp, t))(b, tables),
+        jnp.searchsorted(xp, a, method="compare_all"),
+        jnp.searchsorted(xp, b - 0.5, side="right", method="scan"),
+        jnp.searchsorted(xp - 0.5, b - 0.5, method="compare_all"),
+        jnp.take_along_axis(tables, j[:, None], axis=1)[:, 0],
+        jnp.take(a, j - 3, mode="fill", fill_value=-1.0),
+        jax.vmap(put_row)(tables, j, a),
+        tables.at[:, 2].set(b),
+        looped,
+    )
+
+
 def _inputs(dtype, n=16, seed=0):
     rng = np.random.default_rng(seed)
     a = rng.uniform(0, 1, n).astype(dtype)
@@ -111,12 +138,15 @@ def test_translation_matches_xla(dtype):
     z[0] = 0.0
     z[1] = -4.0  # sqrt on the branch cut
     x = rng.normal(size=16).astype(dtype)
+    tables = rng.normal(size=(16, 9)).astype(dtype)
+    j = rng.integers(0, 9, 16).astype(np.int32)
     for fn, args in (
         (_complex_ops, (z, w, x)),
         (_real_ops, (a, b)),
         (_structure, (np.nan_to_num(a), np.nan_to_num(b))),
         (_control, (np.nan_to_num(a, posinf=2.0), np.int32(5))),
         (_control, (np.nan_to_num(a, posinf=2.0), np.int32(1))),
+        (_lookups, (np.where(np.arange(16) == 0, -0.0, a).astype(dtype), b, tables, j)),
     ):
         k = compiled.compile_function(fn, *args)
         _compare(k(*args), jax.jit(fn)(*args), rtol)

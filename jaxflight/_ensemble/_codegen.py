@@ -335,11 +335,34 @@ def _f32(expr):
     return expr.replace("1.0", "1.0f").replace("-1.0f", "-1.0f")
 
 
+class _Ref:
+    """A name of an inlined call's equation (one per inlining: a call's body may be
+    inlined at several sites)."""
+
+    __slots__ = ("aval",)
+
+    def __init__(self, aval):
+        self.aval = aval
+
+
+class _Eqn:
+    """An equation with renamed operands and results (`Translator._flatten`)."""
+
+    __slots__ = ("primitive", "params", "invars", "outvars")
+
+    def __init__(self, primitive, params, invars, outvars):
+        self.primitive, self.params, self.invars, self.outvars = primitive, params, invars, outvars
+
+
 class Translator:
     """Translates a closed jaxpr into the body of a C function over static shapes."""
 
-    def __init__(self):
+    def __init__(self, prefix="", outline=None):
         self.g = _Gen()
+        self.outline = outline or _OUTLINE_EQNS
+        self.prefix = prefix  # of the C names of this translator's constants and functions
+        self._functions = {}  # outlined calls: jaxpr -> C function name
+        self._ctx = []  # (env, last_use, index of the current equation) per open jaxpr
 
     # values of jaxpr atoms
     def read(self, env, atom):
@@ -359,30 +382,69 @@ class Translator:
         if flat.size == 0 or np.all(flat == flat[0]) and not np.isnan(flat[0]) or flat.size == 1:
             v = _lit(flat[0] if flat.size else 0, x.dtype)
             return dataclasses.replace(v, shape=x.shape)
-        name = f"K{len(self.g.globals)}"
+        name = f"{self.prefix}K{len(self.g.globals)}"
         ctype = self.g.ctype(x.dtype)
         body = ", ".join(_c_literal(e, x.dtype) for e in flat)
         self.g.globals.append(f"static const {ctype} {name}[{flat.size}] = {{{body}}};")
         st = _Storage("K", flat.size, name=name)
         return _Val(x.shape, x.dtype, st=st)
 
-    def jaxpr(self, jaxpr, consts, args):
+    def _flatten(self, eqns, env, sub):
+        """`eqns` with small calls inlined (their equations, renamed), so that elementwise
+        runs continue through jnp's helper functions; `sub` maps names to their values'
+        atoms (a call's outputs to what its body returns)."""
+        out = []
+        for e in eqns:
+            ins = [a if isinstance(a, jcore.Literal) else sub.get(a, a) for a in e.invars]
+            name = e.primitive.name
+            if name in ("jit", "pjit") and _size(e.params["jaxpr"].jaxpr) < self.outline:
+                cj = e.params["jaxpr"]
+                inner = {}
+                for v, c in zip(cj.jaxpr.constvars, cj.consts):
+                    r = _Ref(v.aval)
+                    env[r] = c if isinstance(c, _Val) else self.constant(c)
+                    inner[v] = r
+                inner.update(zip(cj.jaxpr.invars, ins))
+                out.extend(self._flatten(cj.jaxpr.eqns, env, inner))
+                for ov, iv in zip(e.outvars, cj.jaxpr.outvars):
+                    if not isinstance(ov, jcore.DropVar):
+                        sub[ov] = iv if isinstance(iv, jcore.Literal) else inner.get(iv, iv)
+                continue
+            outs = []
+            for v in e.outvars:
+                if isinstance(v, jcore.DropVar) or sub.get("top"):
+                    outs.append(v)
+                else:
+                    r = _Ref(v.aval)
+                    sub[v] = r
+                    outs.append(r)
+            out.append(_Eqn(e.primitive, e.params, ins, outs))
+        return out
+
+    def jaxpr(self, jaxpr, consts, args, fresh=()):
         env = {}
         for v, c in zip(jaxpr.constvars, consts):
             env[v] = c if isinstance(c, _Val) else self.constant(c)
         for v, a in zip(jaxpr.invars, args):
             env[v] = a
-        eqns = jaxpr.eqns
+        sub = {"top": True}
+        eqns = self._flatten(jaxpr.eqns, env, sub)
+        outvars = [a if isinstance(a, jcore.Literal) else sub.get(a, a) for a in jaxpr.outvars]
         last_use = {}
         for k, e in enumerate(eqns):
             for a in e.invars:
                 if not isinstance(a, jcore.Literal):
                     last_use[a] = k
-        for a in jaxpr.outvars:
+        for a in outvars:
             if not isinstance(a, jcore.Literal):
                 last_use[a] = len(eqns)
+        # Inputs of an inlined call or a branch are the caller's values: never overwritten.
+        own = {jaxpr.invars[i] for i in fresh}
+        ctx = [env, last_use, 0, (set(jaxpr.invars) | set(jaxpr.constvars)) - own]
+        self._ctx.append(ctx)
         k = 0
         while k < len(eqns):
+            ctx[2] = k
             n = _fusable(eqns[k])
             if not n:
                 self._one(env, eqns[k])
@@ -399,10 +461,190 @@ class Translator:
                 self._one(env, eqns[m], local)
             self.g.end_fused()
             k = j
-        return [self.read(env, a) for a in jaxpr.outvars]
+        self._ctx.pop()
+        return [self.read(env, a) for a in outvars]
+
+    def _owned(self, atom, v):
+        """Whether `v` (the value of jaxpr variable `atom`, an operand of the current
+        equation) is a whole arena storage that nothing reads after this equation: an
+        equation may then write its result into it (no copy)."""
+        if isinstance(atom, jcore.Literal) or not self._ctx or v.cplx:
+            return False
+        env, last_use, k, borrowed = self._ctx[-1]
+        st = v.st
+        if (
+            atom in borrowed
+            or st is None
+            or st.name is not None
+            or v.off
+            or v.doff
+            or v.bcast
+            or v.tmp is not None
+            or v.size != st.size
+            or last_use.get(atom, -1) > k
+        ):
+            return False
+        # Any other live name for the storage forbids it.
+        for other, val in env.items():
+            if other is atom or last_use.get(other, -1) <= k:
+                continue
+            for part in (val.re, val.im) if val.cplx else (val,):
+                if part.st is st:
+                    return False
+        return True
+
+    def p_gather(self, ins, p, avals):
+        op, idx = ins
+        if op.cplx:
+            raise Unsupported("complex gather")
+        dn = p["dimension_numbers"]
+        mode = str(p["mode"])
+        slice_sizes = tuple(int(x) for x in p["slice_sizes"])
+        out_shape = tuple(avals[0].shape)
+        offset_dims = tuple(int(d) for d in dn.offset_dims)
+        collapsed = {int(d) for d in dn.collapsed_slice_dims}
+        start_map = tuple(int(d) for d in dn.start_index_map)
+        op_batch = tuple(int(d) for d in dn.operand_batching_dims)
+        idx_batch = tuple(int(d) for d in dn.start_indices_batching_dims)
+        # the index vector is the last dimension of the indices (jnp's convention)
+        idx_shape = tuple(idx.shape)
+        nvec = idx_shape[-1] if idx_shape else 0
+        if len(start_map) != nvec:
+            raise Unsupported("gather form")
+        window = [d for d in range(len(op.shape)) if d not in collapsed and d not in op_batch]
+        g = self.g
+        fill = "NAN" if np.dtype(avals[0].dtype).kind == "f" else "0"
+        ctype = g.ctype(avals[0].dtype)
+        idx_flat = _flat_index(idx_shape) if idx_shape else None
+        if _lane_gather(op.shape, idx_shape, slice_sizes, out_shape):
+            # One element per lane: a loop over the lanes (joins a fused run).
+            out = g.new(out_shape, avals[0].dtype)
+
+            def body(i):
+                terms, checks = [], []
+                for d in range(len(op.shape)):
+                    stride = int(np.prod(op.shape[d + 1 :], dtype=np.int64))
+                    if d in op_batch:
+                        terms.append(f"({i})*{stride}")
+                    elif d in start_map:
+                        j = start_map.index(d)
+                        e = g.at(idx, f"(({i})*{nvec}+{j})") if nvec > 1 else g.at(idx, i)
+                        hi = op.shape[d] - slice_sizes[d]
+                        if mode.endswith("FILL_OR_DROP"):
+                            checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
+                            terms.append(f"({e})*{stride}")
+                        else:
+                            terms.append(
+                                f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))*{stride}"
+                            )
+                flat = dataclasses.replace(op, shape=(max(op.size, 2),))
+                value = f"({ctype})({g.at(flat, '(' + '+'.join(terms or ['0']) + ')')})"
+                if checks:
+                    value = f"({' && '.join(checks)} ? {value} : ({ctype}){fill})"
+                return f"{g.at(out, i)} = {value};"
+
+            g.loop(out.size, body, out, op, idx)
+            return [out]
+        out = g.new(out_shape, avals[0].dtype, arena=True)
+        lines = []
+        for k, oi in enumerate(np.ndindex(*out_shape) if out_shape else [()]):
+            bpos = [oi[d] for d in range(len(out_shape)) if d not in offset_dims]
+            opos = [oi[d] for d in offset_dims]
+            terms, checks = [], []
+            for d in range(len(op.shape)):
+                stride = int(np.prod(op.shape[d + 1 :], dtype=np.int64))
+                if d in op_batch:
+                    terms.append(str(bpos[idx_batch[op_batch.index(d)]] * stride))
+                    continue
+                off = opos[window.index(d)] if d in window else 0
+                if d in start_map:
+                    j = start_map.index(d)
+                    e = g.at(idx, int(idx_flat[tuple(bpos) + (j,)]))
+                    hi = op.shape[d] - slice_sizes[d]
+                    if mode.endswith("FILL_OR_DROP"):
+                        checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
+                        start = f"({e})"
+                    else:
+                        start = f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))"
+                    terms.append(f"(({start}) + {off})*{stride}")
+                elif off:
+                    terms.append(str(off * stride))
+            src = (
+                self.g.at(
+                    dataclasses.replace(op, shape=(op.size,)), "(" + "+".join(terms or ["0"]) + ")"
+                )
+                if not (op.bcast or op.lit is not None)
+                else g.at(op, 0)
+            )
+            value = f"({ctype})({src})"
+            if checks:
+                value = f"({' && '.join(checks)} ? {value} : ({ctype}){fill})"
+            lines.append(f"{g.at(out, k)} = {value};")
+        g.emit("{ " + " ".join(lines) + " }", out, op, idx)
+        return [out]
+
+    def p_scatter(self, ins, p, avals):
+        if p.get("update_jaxpr") is not None:
+            raise Unsupported("scatter with a combiner")
+        op, idx, upd = ins
+        if op.cplx or upd.cplx:
+            raise Unsupported("complex scatter")
+        dn = p["dimension_numbers"]
+        mode = str(p["mode"])
+        uw = tuple(int(d) for d in dn.update_window_dims)
+        inserted = {int(d) for d in dn.inserted_window_dims}
+        sdims = tuple(int(d) for d in dn.scatter_dims_to_operand_dims)
+        op_batch = tuple(int(d) for d in dn.operand_batching_dims)
+        idx_batch = tuple(int(d) for d in dn.scatter_indices_batching_dims)
+        idx_shape = tuple(idx.shape)
+        nvec = idx_shape[-1] if idx_shape else 0
+        if len(sdims) != nvec:
+            raise Unsupported("scatter form")
+        g = self.g
+        eqn_atoms = self._current_invars
+        if self._owned(eqn_atoms[0], op):
+            out = op
+        else:
+            out = g.new(op.shape, op.dtype, arena=True)
+            g.copy(out, op)
+        window = [d for d in range(len(op.shape)) if d not in inserted and d not in op_batch]
+        upd_shape = tuple(upd.shape)
+        idx_flat = _flat_index(idx_shape) if idx_shape else None
+        ctype = g.ctype(op.dtype)
+        lines = []
+        for k, ui in enumerate(np.ndindex(*upd_shape) if upd_shape else [()]):
+            bpos = [ui[d] for d in range(len(upd_shape)) if d not in uw]
+            wpos = [ui[d] for d in uw]
+            terms, checks = [], []
+            for d in range(len(op.shape)):
+                stride = int(np.prod(op.shape[d + 1 :], dtype=np.int64))
+                if d in op_batch:
+                    terms.append(str(bpos[idx_batch[op_batch.index(d)]] * stride))
+                    continue
+                off = wpos[window.index(d)] if d in window else 0
+                if d in sdims:
+                    j = sdims.index(d)
+                    e = g.at(idx, int(idx_flat[tuple(bpos) + (j,)]))
+                    size = 1 if d in inserted else upd_shape[uw[window.index(d)]]
+                    hi = op.shape[d] - size
+                    if mode.endswith("CLIP"):
+                        e = f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))"
+                    else:  # FILL_OR_DROP, PROMISE_IN_BOUNDS: out-of-bounds updates dropped
+                        checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
+                    terms.append(f"(({e}) + {off})*{stride}")
+                elif off:
+                    terms.append(str(off * stride))
+            dst = g.at(
+                dataclasses.replace(out, shape=(out.size,)), "(" + "+".join(terms or ["0"]) + ")"
+            )
+            stmt = f"{dst} = ({ctype})({g.at(upd, k)});"
+            lines.append(f"if ({' && '.join(checks)}) {stmt}" if checks else stmt)
+        g.emit("{ " + " ".join(lines) + " }", out, idx, upd)
+        return [out]
 
     def _one(self, env, eqn, local=None):
         ins = [self.read(env, a) for a in eqn.invars]
+        self._current_invars = eqn.invars
         outs = self.eqn(eqn, ins)
         for v, o in zip(eqn.outvars, outs):
             if isinstance(v, jcore.DropVar):
@@ -413,10 +655,12 @@ class Translator:
                 o = stored
             env[v] = o
 
-    def closed(self, cj, args):
+    def closed(self, cj, args, fresh=()):
+        """Translate `cj` on `args`; `fresh`: positions of arguments that are the loop's own
+        storages (`_owned` may let an equation overwrite them)."""
         if isinstance(cj, jcore.ClosedJaxpr):
-            return self.jaxpr(cj.jaxpr, cj.consts, args)
-        return self.jaxpr(cj, [], args)
+            return self.jaxpr(cj.jaxpr, cj.consts, args, fresh)
+        return self.jaxpr(cj, [], args, fresh)
 
     # one equation
     def eqn(self, eqn, ins):
@@ -443,9 +687,67 @@ class Translator:
         self.g.copy_map(out, v, np.broadcast_to(src, shape))
         return out
 
-    # -- calls (inlined) --
+    # -- calls: inlined, or one C function per large program (a right-hand side called by
+    # every stage of a Runge–Kutta step would otherwise be repeated in the source) --
     def p_jit(self, ins, p, avals):
-        return self.closed(p["jaxpr"], ins)
+        cj = p["jaxpr"]
+        if (
+            _size(cj.jaxpr) < self.outline
+            or any(v.cplx for v in ins)
+            or any(np.dtype(a.dtype) in _COMPLEX for a in avals)
+        ):
+            return self.closed(cj, ins)
+        return self._call(cj, ins, avals)
+
+    def _call(self, cj, ins, avals):
+        g = self.g
+        key = id(cj)
+        if key not in self._functions:
+            name = f"{self.prefix}f{len(self._functions)}"
+            sub = Translator(prefix=name + "_")  # inside: the default (fused, inlined)
+            sub.g.bool_ctype = g.bool_ctype
+            prologue, args = [], []
+            for k, v in enumerate(cj.jaxpr.invars):
+                dt, shape = np.dtype(v.aval.dtype), tuple(v.aval.shape)
+                ct = sub.g.ctype(dt)
+                prologue.append(f"const {ct} *a{k} = (const {ct} *)in[{k}];")
+                args.append(_Val(shape, dt, st=_Storage("X", math.prod(shape) or 1, name=f"a{k}")))
+            outs = sub.closed(cj, args)
+            for k, (v, o) in enumerate(zip(cj.jaxpr.outvars, outs)):
+                ct = sub.g.ctype(v.aval.dtype)
+                sub.g.loop(
+                    math.prod(v.aval.shape) or 1,
+                    lambda i, k=k, o=o, ct=ct: (
+                        f"(({ct}*)out[{k}])[{i}] = ({ct})({sub.g.at(o, i)});"
+                    ),
+                    o,
+                )
+            text, _ = _assemble(sub.g, f"static void {name}(const void **in, void **out)", prologue)
+            g.globals.extend(sub.g.globals)
+            g.globals.append(text)
+            self._functions[key] = (name, cj)  # keeps `cj` alive: its id stays unique
+        name = self._functions[key][0]
+        ptrs, used = [], []
+        for v in ins:
+            if v.lit is not None or v.bcast or v.tmp is not None or v.st is None:
+                m = g.new(v.shape, v.dtype, arena=True)
+                g.copy(m, v)
+                v = m
+            used.append(v)
+            ptrs.append(
+                "(const void *)&" + g.at(dataclasses.replace(v, shape=(max(v.size, 2),)), 0)
+            )
+        outs = [g.new(tuple(a.shape), a.dtype, arena=True) for a in avals]
+        optrs = [
+            "(void *)&" + g.at(dataclasses.replace(o, shape=(max(o.size, 2),)), 0) for o in outs
+        ]
+        g.emit(
+            f"{{ const void *fi[] = {{{', '.join(ptrs) or '0'}}}; "
+            f"void *fo[] = {{{', '.join(optrs) or '0'}}}; {name}(fi, fo); }}",
+            *used,
+            *outs,
+        )
+        return outs
 
     p_pjit = p_jit
     p_closed_call = p_jit
@@ -616,6 +918,26 @@ class Translator:
         if avals[0].dtype == np.bool_:
             return [self._expr(ins, avals[0], "(!({0}))")]
         return [self._expr(ins, avals[0], "(~({0}))")]
+
+    # Comparisons in lax's total order (`jnp.searchsorted`): NaN above everything, -0 < +0.
+    # (A NaN with the sign bit set, below -inf in that order, is taken as NaN.)
+    def _total(self, ins, avals, op):
+        a, b = ins
+        if a.dtype.kind in "iub":
+            return [self._expr(ins, avals[0], "(({0}) " + op + " ({1}))")]
+        # Integer keys of the bit patterns order floats as lax's total order does
+        # (-NaN < -inf < ... < -0 < +0 < ... < +inf < +NaN), branch-free: vectorises.
+        key = "jf_key64" if a.dtype == np.float64 else "jf_key32"
+        return [self._expr(ins, avals[0], f"({key}({{0}}) {op} {key}({{1}}))")]
+
+    def p_lt_to(self, ins, p, avals):
+        return self._total(ins, avals, "<")
+
+    def p_le_to(self, ins, p, avals):
+        return self._total(ins, avals, "<=")
+
+    def p_eq_to(self, ins, p, avals):
+        return self._total(ins, avals, "==")
 
     def p_select_n(self, ins, p, avals):
         which, *cases = ins
@@ -1049,7 +1371,8 @@ class Translator:
         t0 = g.open(f"for (int64_t {it} = 0; {it} < {length}; {it}++) {{")
         pos = f"({length - 1} - {it})" if p["reverse"] else it
         x_slices = [self._slice_dyn(x, pos) for x in xs]
-        outs = self.closed(p["jaxpr"], list(consts) + carry + x_slices)
+        fresh = range(len(consts), len(consts) + len(carry))
+        outs = self.closed(p["jaxpr"], list(consts) + carry + x_slices, fresh)
         new_carry, y_vals = outs[:nk], outs[nk:]
         for y, v in zip(ys, y_vals):
             g.copy(self._slice_dyn(y, pos), v)
@@ -1073,11 +1396,20 @@ class Translator:
         g = self.g
         cn, bn = p["cond_nconsts"], p["body_nconsts"]
         cconsts, bconsts, init = ins[:cn], ins[cn : cn + bn], ins[cn + bn :]
-        carry = self._carry(init)
+        atoms = self._current_invars[cn + bn :]
+        # An initial value nothing reads after the loop becomes the carry itself (a large
+        # buffer carried through a nested loop is then never copied).
+        carry = [
+            v if self._owned(a, v) and not any(v.st is w.st for w in init if w is not v) else None
+            for a, v in zip(atoms, init)
+        ]
+        copies = self._carry([v for v, c in zip(init, carry) if c is None])
+        carry = [c if c is not None else copies.pop(0) for c in carry]
         t0 = g.open("for (;;) {")
         (pred,) = self.closed(p["cond_jaxpr"], list(cconsts) + carry)
         g.emit(f"if (!({g.at(pred, 0)})) break;", pred)
-        outs = self.closed(p["body_jaxpr"], list(bconsts) + carry)
+        fresh = range(len(bconsts), len(bconsts) + len(carry))
+        outs = self.closed(p["body_jaxpr"], list(bconsts) + carry, fresh)
         self._assign(carry, outs)
         g.close(t0)
         return carry
@@ -1153,6 +1485,9 @@ _FUSABLE = (
         "expand_dims",
         "copy",
         "copy_p",
+        "lt_to",
+        "le_to",
+        "eq_to",
     }
 )
 
@@ -1160,8 +1495,34 @@ _FUSABLE = (
 _ELEMENTWISE = _FUSABLE - {"reshape", "squeeze", "expand_dims", "copy", "copy_p"}
 
 
+def _lane_gather(op_shape, idx_shape, slice_sizes, out_shape):
+    """A gather of one element per lane (a table lookup under `vmap`): `(n, k)` indices,
+    unit slices, `n` results, read from an operand larger than `n` (never a temporary of
+    the fused run)."""
+    n = math.prod(out_shape)
+    return (
+        len(idx_shape) == 2
+        and idx_shape[0] == n
+        and n > 1
+        and math.prod(slice_sizes) == 1
+        and math.prod(op_shape) > n
+    )
+
+
 def _fusable(eqn):
     """The element count of an elementwise equation that can join a fused loop, else 0."""
+    if eqn.primitive.name == "gather":
+        op, idx = eqn.invars
+        n = math.prod(eqn.outvars[0].aval.shape)
+        ok = _lane_gather(
+            op.aval.shape, idx.aval.shape, eqn.params["slice_sizes"], eqn.outvars[0].aval.shape
+        )
+        return n if ok else 0
+    if eqn.primitive.name == "broadcast_in_dim":
+        # a stored scalar or a same-size operand is a view: no code, no break in the run
+        (a,) = eqn.invars
+        n = math.prod(eqn.outvars[0].aval.shape)
+        return n if n > 1 and math.prod(a.aval.shape) in (1, n) else 0
     if eqn.primitive.name not in _FUSABLE:
         return 0
     sizes = {math.prod(v.aval.shape) for v in eqn.outvars}
@@ -1247,14 +1608,59 @@ _CTYPE_OF = {
 }
 
 
-def translate(closed_jaxpr, name="kernel"):
+_PRELUDE = [
+    # total-order keys of floats (lt_to/le_to/eq_to)
+    "static inline int64_t jf_key64(double x) { int64_t u; memcpy(&u, &x, 8);"
+    " return u ^ ((u >> 63) & INT64_MAX); }",
+    "static inline int32_t jf_key32(float x) { int32_t u; memcpy(&u, &x, 4);"
+    " return u ^ ((u >> 31) & INT32_MAX); }",
+]
+
+
+def _size(jaxpr):
+    """Equations of `jaxpr`, nested ones included."""
+    n = 0
+    for e in jaxpr.eqns:
+        n += 1
+        for v in e.params.values():
+            for sub in v if isinstance(v, tuple | list) else (v,):
+                if isinstance(sub, jcore.ClosedJaxpr):
+                    n += _size(sub.jaxpr)
+                elif isinstance(sub, jcore.Jaxpr):
+                    n += _size(sub)
+    return n
+
+
+_OUTLINE_EQNS = 400  # a called program this large becomes a C function (default)
+
+
+def _assemble(g, signature, prologue):
+    """`signature { arenas; prologue; body }` of a translated program, and its arena bytes."""
+    sizes = _assign_offsets(g)
+    by_id = {str(id(st)): st for st in g.storages}
+    body = "\n".join(g.lines)
+    body = re.sub(r"@(\d+)@\+", lambda m: f"{by_id[m.group(1)].offset}+", body)
+    ctypes_ = {a: g.bool_ctype if a == "B" else _CTYPE_OF[a] for a in sizes}
+    total = sum(n * _SIZEOF[ctypes_[a]] for a, n in sizes.items())
+    # Arenas beyond `_STACK_BYTES` (long histories) are per-thread statics, not stack arrays:
+    # a thread's stack may be a few MiB.
+    where = "static __thread " if total > _STACK_BYTES else ""
+    decl = [
+        f"  {where}{ctypes_[a]} {a}[{n}] __attribute__((aligned(64)));"
+        for a, n in sorted(sizes.items())
+    ]
+    lines = [signature + " {", *decl, *["  " + s for s in prologue], body, "}"]
+    return "\n".join(lines), total
+
+
+def translate(closed_jaxpr, name="kernel", outline=None):
     """C source of `void name(const void **in, void **out)` computing `closed_jaxpr`.
 
     Inputs and outputs are flat row-major arrays of the jaxpr's avals (complex interleaved,
     as numpy), in order. Also defines `name_groups(g0, g1, in, in_stride, out, out_stride)`,
     which calls it for groups g0..g1-1, each argument advanced by its stride (bytes) per group.
     """
-    tr = Translator()
+    tr = Translator(outline=outline)
     g = tr.g
     jaxpr = closed_jaxpr.jaxpr
     dtypes = {np.dtype(v.aval.dtype) for v in jaxpr.invars}
@@ -1305,29 +1711,16 @@ def translate(closed_jaxpr, name="kernel"):
                 lambda i, k=k, o=o, ct=ct: f"(({ct}*)out[{k}])[{i}] = ({ct})({g.at(o, i)});",
                 o,
             )
-    sizes = _assign_offsets(g)
-    by_id = {str(id(st)): st for st in g.storages}
-    body = "\n".join(g.lines)
-    body = re.sub(r"@(\d+)@\+", lambda m: f"{by_id[m.group(1)].offset}+", body)
-    ctypes_ = {a: g.bool_ctype if a == "B" else _CTYPE_OF[a] for a in sizes}
-    total = sum(n * _SIZEOF[ctypes_[a]] for a, n in sizes.items())
-    # Arenas beyond `_STACK_BYTES` (long histories) are per-thread statics, not stack arrays:
-    # a thread's stack may be a few MiB.
-    where = "static __thread " if total > _STACK_BYTES else ""
-    decl = [
-        f"  {where}{ctypes_[a]} {a}[{n}] __attribute__((aligned(64)));"
-        for a, n in sorted(sizes.items())
-    ]
+    text, total = _assemble(
+        g, f"void {name}(const void **in, void **out)", getattr(g, "globals_local", [])
+    )
     src = [
         "#include <math.h>",
         "#include <stdint.h>",
         "#include <string.h>",
+        *_PRELUDE,
         *g.globals,
-        f"void {name}(const void **in, void **out) {{",
-        *decl,
-        *["  " + s for s in getattr(g, "globals_local", [])],
-        body,
-        "}",
+        text,
         "",
         f"void {name}_groups(int64_t g0, int64_t g1, const void **in, const int64_t *in_stride,",
         "                  int64_t n_in, void **out, const int64_t *out_stride, int64_t n_out) {",

@@ -207,13 +207,14 @@ def compile_function(fn, *args) -> Kernel:
     )
 
 
-def _build(source: str) -> ctypes.CDLL:
+def _build(source: str, extra_flags: tuple[str, ...] = ()) -> ctypes.CDLL:
     cc = compiler()
     if cc is None:
         raise KernelUnavailable("no C compiler found (set $CC, or install gcc)")
     # `-march=native`: the CPU's features are part of the key (a shared cache directory
     # must not hand one machine's kernel to another)
-    ident = "\0".join([source, " ".join(CFLAGS), cc[1], _cpu_flags(), platform.machine()])
+    flags = (*CFLAGS, *extra_flags)
+    ident = "\0".join([source, " ".join(flags), cc[1], _cpu_flags(), platform.machine()])
     key = hashlib.sha256(ident.encode()).hexdigest()
     where = cache_dir()
     if where is not None:
@@ -230,7 +231,7 @@ def _build(source: str) -> ctypes.CDLL:
         c_file.write_text(source)
         out = Path(tmp) / "kernel.so"
         proc = subprocess.run(
-            [cc[0], *CFLAGS, "-o", str(out), str(c_file), "-lm"],
+            [cc[0], *flags, "-o", str(out), str(c_file), "-lm"],
             capture_output=True,
             text=True,
             timeout=900,
@@ -252,9 +253,11 @@ def _build(source: str) -> ctypes.CDLL:
         return ctypes.CDLL(str(out))
 
 
-def kernel(key, trace, lanes) -> Kernel:
+def kernel(key, trace, lanes, outline=None, extra_flags=()) -> Kernel:
     """The kernel for `key` (hashable), built from `trace()` → (closed jaxpr, out tree,
-    per-sample flags of the inputs) on first use. Raises `KernelUnavailable`."""
+    per-sample flags of the inputs) on first use; called programs of at least `outline`
+    equations become C functions (`_codegen.translate`), `extra_flags` follow `CFLAGS`.
+    Raises `KernelUnavailable`."""
     with _lock:
         if key in _kernels:
             return _kernels[key]
@@ -262,13 +265,13 @@ def kernel(key, trace, lanes) -> Kernel:
             raise KernelUnavailable(_unsupported[key])
         try:
             closed, out_tree, per_sample = trace()
-            source, _ = _codegen.translate(closed)
+            source, _ = _codegen.translate(closed, outline=outline)
             stats["translated"] += 1
         except _codegen.Unsupported as e:
             _unsupported[key] = f"the engine's program uses {e}, which the C translation lacks"
             raise KernelUnavailable(_unsupported[key]) from e
         try:
-            lib = _build(source)
+            lib = _build(source, tuple(extra_flags))
         except (OSError, subprocess.SubprocessError) as e:
             # no temporary directory, a compiler that cannot run or hangs: XLA instead
             _unsupported[key] = f"building the kernel failed: {type(e).__name__}: {e}"

@@ -45,15 +45,20 @@ from .._results import RESULTS
 from .._simulate import SOLVERS
 from .._threads import map_in_threads, resolve_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
+from ._lockstep import _batched_rhs, _crossed, _directions, _stop_values
 from .engine import EnsembleSettings
 
 _ADAPTIVE_SAVE_POINTS = 201  # save points per sample of the adaptive path (summaries)
 _FIRST_MAX_STEPS = 16_384  # step budget of a first pass; 4x per retry up to _MAX_STEPS
 _MAX_STEPS = 1_048_576
 _GROUP_BYTES = 256 * 1024**2  # dense-output buffers of one vmapped group of samples
+# Samples vmapped together: 256 dispersed 6-DOF shots of `m1_105mm` (Dopri8, 2 threads) ran
+# at 21, 38, 29 and 16 shots/s in groups of 16, 32, 64 and 128 (the buffer bound's 128).
+_MAX_GROUP = 32
 _ROOT_ITERATIONS = 24  # Illinois iterations locating a stop crossing on a partial step
 _TRACES = {"run_model_chunk": 0}
 _LANES = 16  # samples per SIMD lane group (as `engine._LANES`)
+_OUTLINE_RHS = 40  # equations of a called program that the lockstep kernel makes a function
 
 # End kinds of a sample (internal).
 _RUNNING, _ROOT, _CONDITION, _NONFINITE = 0, 1, 2, 3
@@ -99,57 +104,6 @@ def trace_count() -> int:
 
 def _tableau(settings):
     return TABLEAUS[settings.method.removesuffix("-phasor")]
-
-
-def _batched_rhs(model):
-    def one(t, y, p):
-        return model.vector_field(t, y, p)
-
-    vf = jax.vmap(one)
-
-    def rhs(s, y, params):
-        return vf(jnp.broadcast_to(jnp.reshape(s, (-1,)), y.shape[:1]), y, params)
-
-    return rhs
-
-
-def _stop_values(model, aoa_limit):
-    """`(t, y, params) -> (roots (N, r), conditions (N, c), directions)` over the batch."""
-
-    def one(t, y, p):
-        fns = model.engine_stop_functions(p, jnp.asarray(aoa_limit, y.dtype))
-        vals = [fn(t, y, p) for fn, _ in fns]
-        roots = [jnp.asarray(v, y.dtype) for v in vals if jnp.result_type(v) != jnp.bool_]
-        conds = [jnp.asarray(v) for v in vals if jnp.result_type(v) == jnp.bool_]
-        r = jnp.stack(roots) if roots else jnp.zeros((0,), y.dtype)
-        c = jnp.stack(conds) if conds else jnp.zeros((0,), bool)
-        return r, c
-
-    return jax.vmap(one)
-
-
-def _directions(model, params0, y0, aoa_limit):
-    """Directions of the real-valued stop functions (in order), found at trace time."""
-    fns = model.engine_stop_functions(params0, jnp.asarray(aoa_limit, y0.dtype))
-    out = []
-    for fn, d in fns:
-        shape = jax.eval_shape(lambda fn=fn: fn(jnp.zeros((), y0.dtype), y0, params0))
-        if shape.dtype != jnp.bool_:
-            out.append(d)
-    return tuple(out)
-
-
-def _crossed(g_old, g_new, directions):
-    """(N, r) booleans: root function j changed sign over the step in its direction."""
-    cols = []
-    for j, d in enumerate(directions):
-        a, b = g_old[:, j], g_new[:, j]
-        down = (a > 0) & (b <= 0)
-        up = (a < 0) & (b >= 0)
-        cols.append(down if d is False else up if d is True else down | up)
-    if not cols:
-        return jnp.zeros(g_old.shape[:1] + (0,), bool)
-    return jnp.stack(cols, axis=1)
 
 
 def _all_finite(y):
@@ -444,7 +398,7 @@ def _group_size(model, n, max_steps):
     # sample; groups of samples are vmapped one after another so that a chunk's buffers
     # stay within `_GROUP_BYTES`.
     per_sample = 8 * len(model.state_names) * (max_steps + 1 if model.dense_output else 64)
-    return int(max(1, min(n, _GROUP_BYTES // max(per_sample, 1))))
+    return int(max(1, min(n, _MAX_GROUP, _GROUP_BYTES // max(per_sample, 1))))
 
 
 def _adaptive_impl(model, settings, max_steps, group, params, y0):
@@ -530,12 +484,129 @@ def _adaptive_in_parts(model, settings, max_steps, params, y0, threads):
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *outs)
 
 
+def _lockstep_settings(settings):
+    from . import _lockstep
+
+    tab, order = _lockstep.diffrax_tableau(SOLVERS[settings.solver or "tsit5"]())
+    rtol, atol = settings.tolerances
+    return _lockstep.LockstepSettings(
+        tableau=tab,
+        order=order,
+        rtol=float(rtol),
+        atol=float(atol),
+        duration=float(settings.duration),
+        save_points=_ADAPTIVE_SAVE_POINTS,
+        aoa_limit=float(settings.aoa_limit),
+    )
+
+
+def _lockstep_kernel(model, settings, params, y0):
+    """The C kernel of `_lockstep.lane_group_run` for this model, settings and input
+    layout (`EnsembleSettings.backend = "compiled"`), or `KernelUnavailable` saying why."""
+    from . import _lockstep, compiled
+
+    if not compiled.available():
+        raise compiled.KernelUnavailable(
+            "`backend = 'compiled'` needs a C compiler and the CPU backend "
+            f"(compiler: {compiled.compiler()}, JAX backend: {jax.default_backend()}); use "
+            "backend = 'auto' or 'xla'."
+        )
+    if not _lockstep.applies(model):
+        raise compiled.KernelUnavailable(
+            f"model {model.name!r} reads a dense output (`dense_output`) without naming the "
+            "maxima it reads from it (`interpolated_maxima`); use backend = 'auto' or 'xla'."
+        )
+    cfg = _lockstep_settings(settings)
+    lanes = compiled.lanes(settings.dtype)
+
+    def lane(x):
+        return jax.ShapeDtypeStruct((lanes,) + jnp.shape(x)[1:], jnp.result_type(x))
+
+    spec = jax.tree.map(lane, (params, y0))
+    leaves, tree = jax.tree.flatten(spec)
+    try:
+        key = ("lockstep", model, cfg, tree, tuple((x.shape, str(x.dtype)) for x in leaves))
+        hash(key)
+    except TypeError:
+        raise compiled.KernelUnavailable("the model holds unhashable data") from None
+
+    def trace():
+        def flat(max_steps, *xs):
+            p, y = jax.tree.unflatten(tree, xs)
+            return _lockstep.lane_group_run(model, cfg, p, y, max_steps)
+
+        closed, out_shape = jax.make_jaxpr(flat, return_shape=True)(
+            jax.ShapeDtypeStruct((), jnp.int32), *leaves
+        )
+        return closed, jax.tree.structure(out_shape), [False] + [True] * len(leaves)
+
+    # The right-hand side, called by every stage and the root steps, becomes one C function
+    # (inlined ~30 times, a point-mass kernel took gcc 300 s); without loop-header copying
+    # gcc builds the rest in 13 s instead of 120 s (its SSA update on the many small
+    # loops), measured on that kernel.
+    return (
+        compiled.kernel(key, trace, lanes, outline=_OUTLINE_RHS, extra_flags=()),
+        cfg,
+    )
+
+
+def _lockstep_outputs_impl(model, cfg, params, out):
+    from . import _lockstep
+
+    summaries, code, stop_time, extremes = _lockstep.raw_solutions(model, cfg, params, out)
+    finite = jnp.all(jnp.isfinite(out["y_stop"]), axis=1)
+    n = code.shape[0]
+    real = out["t_stop"].dtype
+    return ModelChunkOutputs(
+        summaries=summaries,
+        result=code,
+        stop_time=stop_time,
+        final_state=out["y_stop"],
+        # Adaptive steps: every accepted step met the tolerance (its ratio is below 1).
+        error_ratio=jnp.where(finite, 1.0, jnp.inf).astype(real),
+        step_level=jnp.zeros(n, jnp.int32),
+        refinements=jnp.zeros(n, jnp.int32),
+        extremes=extremes,
+    )
+
+
+_lockstep_outputs = eqx.filter_jit(_lockstep_outputs_impl)
+
+
+def _run_lockstep(model, settings, params, y0, threads):
+    """Every sample on the compiled lockstep kernel; samples out of steps are rerun with
+    a 4x budget (the same kernel: the budget is an input), up to `_MAX_STEPS`."""
+    from . import _lockstep
+
+    k, cfg = _lockstep_kernel(model, settings, params, y0)
+    n = y0.shape[0]
+    leaves = [np.asarray(x) for x in jax.tree.leaves((params, y0))]
+    max_steps = _FIRST_MAX_STEPS
+    out = {key: np.array(v) for key, v in k.run([np.int32(max_steps)] + leaves, n, threads).items()}
+    while max_steps < _MAX_STEPS:
+        idx = np.flatnonzero(out["kind"] == _lockstep.MAX_STEPS)
+        if idx.size == 0:
+            break
+        max_steps *= 4
+        part = k.run([np.int32(max_steps)] + [x[idx] for x in leaves], idx.size, threads)
+        for key, v in part.items():
+            out[key][idx] = np.asarray(v)
+    # The summaries (an XLA program) on whole groups of `_LANES` (padded with sample 0):
+    # a vectorised loop's remainder would round a sample differently by its position.
+    full = np.concatenate([np.arange(n), np.zeros(-n % _LANES, np.int64)])
+    padded = jax.tree.map(lambda x: jnp.asarray(x)[full], (params, out))
+    res = _lockstep_outputs(model, cfg, *padded)
+    return jax.tree.map(lambda x: x[:n], res)
+
+
 def _run_adaptive(model, settings, params, y0, threads=1):
     n = y0.shape[0]
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((params, y0)))
     max_steps = _FIRST_MAX_STEPS
     if traced:
         return _adaptive(model, settings, max_steps, _group_size(model, n, max_steps), params, y0)
+    if settings.backend == "compiled":
+        return _run_lockstep(model, settings, params, y0, threads)
     out = _adaptive_in_parts(model, settings, max_steps, params, y0, threads)
     # Samples that ran out of steps are rerun with a 4x budget, up to `_MAX_STEPS`.
     while max_steps < _MAX_STEPS:

@@ -149,7 +149,9 @@ class EnsembleSettings(eqx.Module):
       from the engine's own program when a C compiler is found, else XLA), `"compiled"`
       (the kernel, or an error saying why not) or `"xla"`. Under `jit`, `grad`, `vmap`
       the XLA program always runs. The two agree to rounding (see
-      `jaxflight._ensemble.compiled`).
+      `jaxflight._ensemble.compiled`). Contract models ([`jaxflight.run_model_chunk`][]):
+      `"auto"` and `"xla"` run diffrax on XLA, `"compiled"` the lockstep C kernel
+      (`docs/ensemble-engine.md`), agreeing to the tolerance's global error.
     """
 
     duration: float = eqx.field(static=True)

@@ -56,7 +56,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--backend",
         choices=("auto", "compiled", "xla"),
         help="yaw–roll engine backend: the C kernel compiled from the engine's program "
-        "(default where a C compiler is found) or XLA",
+        "(default where a C compiler is found) or XLA; on trajectory and other contract "
+        "cases 'compiled' opts in to the lockstep C kernel (default: diffrax on XLA)",
     )
     p.add_argument(
         "--dt",

@@ -84,6 +84,11 @@ class AbstractModel(eqx.Module):
       e.g. calibers for the yaw–roll family).
     - `dense_output`: whether `solution` needs the dense interpolation (e.g. to locate an
       apex between save points).
+    - `interpolated_maxima`: the state components whose maximum `solution` reads from
+      the dense interpolation (trajectories: the height, `(1,)`). The compiled ensemble
+      path keeps only the step around each such maximum instead of every step
+      (`jaxflight/_ensemble/_lockstep.py`); a model with `dense_output` and none named
+      runs on the XLA path.
 
     **Methods** (pure; `simulate` calls exactly these, in this order):
 
@@ -146,6 +151,7 @@ class AbstractModel(eqx.Module):
     initial_state_type: ClassVar[type]
     summary_units: ClassVar[dict[str, str]]
     dense_output: ClassVar[bool] = False
+    interpolated_maxima: ClassVar[tuple[int, ...]] = ()
     observable_channels: ClassVar[dict[str, Quantity]] = {}
     nuisance_parameters: ClassVar[dict[str, Quantity]] = {}
     fit_time_origin: ClassVar[str] = "first_observation"

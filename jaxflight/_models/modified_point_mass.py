@@ -164,6 +164,7 @@ class ModifiedPointMass(AbstractModel):
     independent_variable: ClassVar[str] = "time"
     initial_state_type: ClassVar[type] = SixDofLaunch
     dense_output: ClassVar[bool] = True
+    interpolated_maxima: ClassVar[tuple[int, ...]] = (1,)  # the height: the apex
     summary_units: ClassVar[dict[str, str]] = {
         "range": "m",
         "drift": "m",
