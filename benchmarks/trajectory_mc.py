@@ -196,24 +196,26 @@ class RawShell:
 SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 
 
+def shot_inputs(config0, launch0, v0, elevation, wind_z, kcd, kcma):
+    """The configuration and launch of one dispersed shot (C_D0, C_Mα0 tables scaled)."""
+    aero = config0.aero
+    aero = eqx.tree_at(
+        lambda a: (a.CD.values, a.Cma.values),
+        aero,
+        (kcd * aero.CD.values, kcma * aero.Cma.values),
+    )
+    config = eqx.tree_at(lambda c: (c.aero, c.wind), config0, (aero, jnp.stack([0.0, 0.0, wind_z])))
+    launch = eqx.tree_at(lambda la: (la.muzzle_velocity, la.elevation), launch0, (v0, elevation))
+    return config, launch
+
+
 def jaxflight_batch(case, solver="dopri8", rtol=1e-8, atol=1e-8, max_steps=8192, group=128):
     model = jf.MODELS["six_dof"]()
     config0, launch0 = case.config, case.initial
     launch0 = eqx.tree_at(lambda la: la.yaw_rate, launch0, (0.0, YAW_RATE))
 
-    def one(v0, elevation, wind_z, kcd, kcma):
-        aero = config0.aero
-        aero = eqx.tree_at(
-            lambda a: (a.CD.values, a.Cma.values),
-            aero,
-            (kcd * aero.CD.values, kcma * aero.Cma.values),
-        )
-        config = eqx.tree_at(
-            lambda c: (c.aero, c.wind), config0, (aero, jnp.stack([0.0, 0.0, wind_z]))
-        )
-        launch = eqx.tree_at(
-            lambda la: (la.muzzle_velocity, la.elevation), launch0, (v0, elevation)
-        )
+    def one(*shot):
+        config, launch = shot_inputs(config0, launch0, *shot)
         sol = jf.simulate(
             model,
             config,
@@ -294,19 +296,10 @@ def engine_inputs(case, s, n):
     config0 = case.config
     launch0 = eqx.tree_at(lambda la: la.yaw_rate, case.initial, (0.0, YAW_RATE))
 
-    def one(v0, elevation, wind_z, kcd, kcma):
-        aero = config0.aero
-        aero = eqx.tree_at(
-            lambda a: (a.CD.values, a.Cma.values),
-            aero,
-            (kcd * aero.CD.values, kcma * aero.Cma.values),
-        )
-        config = eqx.tree_at(
-            lambda c: (c.aero, c.wind), config0, (aero, jnp.stack([0.0, 0.0, wind_z]))
-        )
+    def one(*shot):
+        config, launch = shot_inputs(config0, launch0, *shot)
         p = model.parameters(config)
-        la = eqx.tree_at(lambda la: (la.muzzle_velocity, la.elevation), launch0, (v0, elevation))
-        return p, model.init(p, la)
+        return p, model.init(p, launch)
 
     keys = ("v0", "elevation", "wind_z", "cd_factor", "cma_factor")
     return model, jax.vmap(one)(*(jnp.asarray(s[k][:n]) for k in keys))

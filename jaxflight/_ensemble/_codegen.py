@@ -549,30 +549,13 @@ class Translator:
         lines = []
         for k, oi in enumerate(np.ndindex(*out_shape) if out_shape else [()]):
             bpos = [oi[d] for d in range(len(out_shape)) if d not in offset_dims]
-            opos = [oi[d] for d in offset_dims]
-            terms, checks = [], []
-            for d in range(len(op.shape)):
-                stride = int(np.prod(op.shape[d + 1 :], dtype=np.int64))
-                if d in op_batch:
-                    terms.append(str(bpos[idx_batch[op_batch.index(d)]] * stride))
-                    continue
-                off = opos[window.index(d)] if d in window else 0
-                if d in start_map:
-                    j = start_map.index(d)
-                    e = g.at(idx, int(idx_flat[tuple(bpos) + (j,)]))
-                    hi = op.shape[d] - slice_sizes[d]
-                    if mode.endswith("FILL_OR_DROP"):
-                        checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
-                        start = f"({e})"
-                    else:
-                        start = f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))"
-                    terms.append(f"(({start}) + {off})*{stride}")
-                elif off:
-                    terms.append(str(off * stride))
+            wpos = [oi[d] for d in offset_dims]
+            flat, checks = self._element_index(
+                op.shape, idx, idx_flat, bpos, wpos, window, op_batch, idx_batch, start_map,
+                lambda d: slice_sizes[d], clip=not mode.endswith("FILL_OR_DROP"),
+            )  # fmt: skip
             src = (
-                self.g.at(
-                    dataclasses.replace(op, shape=(op.size,)), "(" + "+".join(terms or ["0"]) + ")"
-                )
+                g.at(dataclasses.replace(op, shape=(op.size,)), flat)
                 if not (op.bcast or op.lit is not None)
                 else g.at(op, 0)
             )
@@ -582,6 +565,32 @@ class Translator:
             lines.append(f"{g.at(out, k)} = {value};")
         g.emit("{ " + " ".join(lines) + " }", out, op, idx)
         return [out]
+
+    def _element_index(
+        self, shape, idx, idx_flat, bpos, wpos, window, op_batch, idx_batch, starts, extent, clip
+    ):
+        """C expression of the flat operand index of one gathered or scattered element,
+        and its bounds checks: batching dimensions from the lane position `bpos`, started
+        dimensions from the index vector (clamped to fit `extent(d)` when `clip`, else
+        checked), window offsets `wpos`."""
+        terms, checks = [], []
+        for d in range(len(shape)):
+            stride = int(np.prod(shape[d + 1 :], dtype=np.int64))
+            if d in op_batch:
+                terms.append(str(bpos[idx_batch[op_batch.index(d)]] * stride))
+                continue
+            off = wpos[window.index(d)] if d in window else 0
+            if d in starts:
+                e = self.g.at(idx, int(idx_flat[tuple(bpos) + (starts.index(d),)]))
+                hi = shape[d] - extent(d)
+                if clip:
+                    e = f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))"
+                else:
+                    checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
+                terms.append(f"(({e}) + {off})*{stride}")
+            elif off:
+                terms.append(str(off * stride))
+        return "(" + "+".join(terms or ["0"]) + ")", checks
 
     def p_scatter(self, ins, p, avals):
         if p.get("update_jaxpr") is not None:
@@ -615,28 +624,12 @@ class Translator:
         for k, ui in enumerate(np.ndindex(*upd_shape) if upd_shape else [()]):
             bpos = [ui[d] for d in range(len(upd_shape)) if d not in uw]
             wpos = [ui[d] for d in uw]
-            terms, checks = [], []
-            for d in range(len(op.shape)):
-                stride = int(np.prod(op.shape[d + 1 :], dtype=np.int64))
-                if d in op_batch:
-                    terms.append(str(bpos[idx_batch[op_batch.index(d)]] * stride))
-                    continue
-                off = wpos[window.index(d)] if d in window else 0
-                if d in sdims:
-                    j = sdims.index(d)
-                    e = g.at(idx, int(idx_flat[tuple(bpos) + (j,)]))
-                    size = 1 if d in inserted else upd_shape[uw[window.index(d)]]
-                    hi = op.shape[d] - size
-                    if mode.endswith("CLIP"):
-                        e = f"(({e}) < 0 ? 0 : (({e}) > {hi} ? {hi} : ({e})))"
-                    else:  # FILL_OR_DROP, PROMISE_IN_BOUNDS: out-of-bounds updates dropped
-                        checks.append(f"(({e}) >= 0 && ({e}) <= {hi})")
-                    terms.append(f"(({e}) + {off})*{stride}")
-                elif off:
-                    terms.append(str(off * stride))
-            dst = g.at(
-                dataclasses.replace(out, shape=(out.size,)), "(" + "+".join(terms or ["0"]) + ")"
-            )
+            flat, checks = self._element_index(
+                op.shape, idx, idx_flat, bpos, wpos, window, op_batch, idx_batch, sdims,
+                lambda d: 1 if d in inserted else upd_shape[uw[window.index(d)]],
+                clip=mode.endswith("CLIP"),
+            )  # fmt: skip
+            dst = g.at(dataclasses.replace(out, shape=(out.size,)), flat)
             stmt = f"{dst} = ({ctype})({g.at(upd, k)});"
             lines.append(f"if ({' && '.join(checks)}) {stmt}" if checks else stmt)
         g.emit("{ " + " ".join(lines) + " }", out, idx, upd)

@@ -153,6 +153,56 @@ def _put(x, idx, v, where):
     return jax.vmap(one)(x, idx, v, where)
 
 
+def locate_crossing(tab, rhs, stops, params, t, y, f, h, root, g_old, g_hit, is_root, gate):
+    """Where stop function `root` (per sample) crossed zero over the step of `h` from
+    `(t, y)` (first stage `f`): `θ ∈ [0, 1]` with that function zero at the end of a partial
+    step `θh` of the same method, by Illinois regula falsi (superlinear from both sides),
+    for the samples `is_root`. Returns `(t + θh, the state there)`; other samples keep
+    `(t, y)`. `g_old`: the stop functions at `t` (N, r); `g_hit`: `root`'s value at the
+    full step."""
+
+    def partial(theta):
+        y_th, _ = rk_step(tab, rhs, t[:, None], y, f, (theta * h)[:, None], params, gate=gate)
+        g_th, _ = stops(t + theta * h, y_th, params)
+        return y_th, jnp.take_along_axis(g_th, root[:, None], axis=1)[:, 0]
+
+    # Bracket [0, 1]: the root function at the step start and at the full step.
+    g_a = jnp.take_along_axis(g_old, root[:, None], axis=1)[:, 0]
+    g_a = jnp.where(is_root, g_a, -1.0)
+    g_b = jnp.where(is_root, g_hit, 1.0)
+    zero, one = jnp.zeros_like(t), jnp.ones_like(t)
+
+    def illinois(_, st):
+        th_a, g_a, th_b, g_b, side, _, _ = st
+        den = g_b - g_a
+        th = jnp.where(den != 0, (th_a * g_b - th_b * g_a) / jnp.where(den != 0, den, 1.0), th_b)
+        th = jnp.clip(th, jnp.minimum(th_a, th_b), jnp.maximum(th_a, th_b))
+        y_th, g = partial(th)
+        same_a = jnp.sign(g) == jnp.sign(g_a)
+        # Replace the endpoint of g's sign; halve the other's value when the same endpoint
+        # is kept twice (Illinois).
+        new_th_a = jnp.where(same_a, th, th_a)
+        new_g_a = jnp.where(same_a, g, jnp.where(side == 1, 0.5 * g_a, g_a))
+        new_th_b = jnp.where(same_a, th_b, th)
+        new_g_b = jnp.where(same_a, jnp.where(side == -1, 0.5 * g_b, g_b), g)
+        side = jnp.where(same_a, -1, 1).astype(jnp.int32)
+        done = g == 0
+        return (
+            jnp.where(done, th, new_th_a),
+            jnp.where(done, 0.0, new_g_a),
+            jnp.where(done, th, new_th_b),
+            jnp.where(done, 0.0, new_g_b),
+            side,
+            th,
+            y_th,
+        )
+
+    st = (zero, g_a, one, g_b, jnp.zeros(t.shape, jnp.int32), one, y)
+    *_, theta, y_root = jax.lax.fori_loop(0, _ROOT_ITERATIONS, illinois, st)
+    theta = jnp.where(is_root, theta, 0.0)
+    return t + theta * h, jnp.where(is_root[:, None], y_root, y)
+
+
 def _stacked(xs, empty_shape, dtype):
     return jnp.stack(xs, axis=1) if xs else jnp.zeros(empty_shape, dtype)
 
@@ -341,48 +391,9 @@ def lane_group_run(model, cfg: LockstepSettings, params, y0, max_steps):
     is_root = kind == ROOT
     h = jnp.where(is_root, c["h_root"], 0.0)
     if len(directions):
-
-        def partial(theta):
-            hh = (theta * h)[:, None]
-            y_th, _ = rk_step(tab, rhs, t[:, None], y, f, hh, params, gate=gate)
-            g_th, _ = stops(t + theta * h, y_th, params)
-            return y_th, jnp.take_along_axis(g_th, c["root"][:, None], axis=1)[:, 0]
-
-        g_a = jnp.take_along_axis(c["g"], c["root"][:, None], axis=1)[:, 0]
-        g_a = jnp.where(is_root, g_a, -1.0)
-        g_b = jnp.where(is_root, c["g_hit"], 1.0)
-        one = jnp.ones(b, real)
-
-        def illinois(_, st):
-            th_a, g_a, th_b, g_b, side, _, _ = st
-            den = g_b - g_a
-            th = jnp.where(
-                den != 0, (th_a * g_b - th_b * g_a) / jnp.where(den != 0, den, 1.0), th_b
-            )
-            th = jnp.clip(th, jnp.minimum(th_a, th_b), jnp.maximum(th_a, th_b))
-            y_th, g = partial(th)
-            same_a = jnp.sign(g) == jnp.sign(g_a)
-            new_th_a = jnp.where(same_a, th, th_a)
-            new_g_a = jnp.where(same_a, g, jnp.where(side == 1, 0.5 * g_a, g_a))
-            new_th_b = jnp.where(same_a, th_b, th)
-            new_g_b = jnp.where(same_a, jnp.where(side == -1, 0.5 * g_b, g_b), g)
-            side = jnp.where(same_a, -1, 1).astype(jnp.int32)
-            done = g == 0
-            return (
-                jnp.where(done, th, new_th_a),
-                jnp.where(done, 0.0, new_g_a),
-                jnp.where(done, th, new_th_b),
-                jnp.where(done, 0.0, new_g_b),
-                side,
-                th,
-                y_th,
-            )
-
-        st = (zeros, g_a, one, g_b, izeros, one, y)
-        *_, theta, y_root = jax.lax.fori_loop(0, _ROOT_ITERATIONS, illinois, st)
-        theta = jnp.where(is_root, theta, 0.0)
-        y_stop = jnp.where(is_root[:, None], y_root, y)
-        t_stop = t + theta * h
+        t_stop, y_stop = locate_crossing(
+            tab, rhs, stops, params, t, y, f, h, c["root"], c["g"], c["g_hit"], is_root, gate
+        )
         # Save points between the last accepted step and the crossing.
         c = write_saves(c, is_root, t_stop)
     else:

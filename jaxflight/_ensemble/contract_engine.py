@@ -45,7 +45,7 @@ from .._results import RESULTS
 from .._simulate import SOLVERS
 from .._threads import map_in_threads, resolve_threads
 from ._integrators import TABLEAUS, error_estimates, error_ratio, materialised, rk_step
-from ._lockstep import _batched_rhs, _crossed, _directions, _stop_values
+from ._lockstep import _batched_rhs, _crossed, _directions, _stop_values, locate_crossing
 from .engine import EnsembleSettings
 
 _ADAPTIVE_SAVE_POINTS = 201  # save points per sample of the adaptive path (summaries)
@@ -206,52 +206,10 @@ def _run_impl(model, settings, level, params, y0):
     is_root = kind == _ROOT
     gate = c["n"] >= 0
 
-    def partial(theta):
-        hh = (theta * h)[:, None]
-        y_th, _ = rk_step(tab, rhs, t_end[:, None], y, f, hh, params, gate=gate)
-        g_th, _ = stops(t_end + theta * h, y_th, params)
-        pick = jnp.take_along_axis(g_th, c["root"][:, None], axis=1)[:, 0]
-        return y_th, pick
-
     if len(directions):
-        # Bracket [0, 1]: the root function at the step start and at the full step.
-        g_a = jnp.take_along_axis(c["g"], c["root"][:, None], axis=1)[:, 0]
-        g_a = jnp.where(is_root, g_a, -1.0)
-        g_b = jnp.where(is_root, c["g_hit"], 1.0)
-        one = jnp.ones(n_samples, real)
-
-        def illinois(_, st):
-            th_a, g_a, th_b, g_b, side, _, _ = st
-            den = g_b - g_a
-            th = jnp.where(
-                den != 0, (th_a * g_b - th_b * g_a) / jnp.where(den != 0, den, 1.0), th_b
-            )
-            th = jnp.clip(th, jnp.minimum(th_a, th_b), jnp.maximum(th_a, th_b))
-            y_th, g = partial(th)
-            same_a = jnp.sign(g) == jnp.sign(g_a)
-            # Replace the endpoint of g's sign; halve the other's value when the same
-            # endpoint is kept twice (Illinois), so convergence is superlinear on both sides.
-            new_th_a = jnp.where(same_a, th, th_a)
-            new_g_a = jnp.where(same_a, g, jnp.where(side == 1, 0.5 * g_a, g_a))
-            new_th_b = jnp.where(same_a, th_b, th)
-            new_g_b = jnp.where(same_a, jnp.where(side == -1, 0.5 * g_b, g_b), g)
-            side = jnp.where(same_a, -1, 1).astype(jnp.int32)
-            done = g == 0
-            return (
-                jnp.where(done, th, new_th_a),
-                jnp.where(done, 0.0, new_g_a),
-                jnp.where(done, th, new_th_b),
-                jnp.where(done, 0.0, new_g_b),
-                side,
-                th,
-                y_th,
-            )
-
-        st = (zeros, g_a, one, g_b, jnp.zeros(n_samples, jnp.int32), one, y)
-        *_, theta, y_root = jax.lax.fori_loop(0, _ROOT_ITERATIONS, illinois, st)
-        theta = jnp.where(is_root, theta, 0.0)
-        y_stop = jnp.where(is_root[:, None], y_root, y)
-        t_stop = t_end + theta * h
+        t_stop, y_stop = locate_crossing(
+            tab, rhs, stops, params, t_end, y, f, h, c["root"], c["g"], c["g_hit"], is_root, gate
+        )
     else:
         y_stop, t_stop = y, t_end
 
