@@ -121,6 +121,17 @@ def cache_dir() -> Path | None:
     return Path(base) / "jaxflight" / "kernels"
 
 
+def require() -> None:
+    """`KernelUnavailable` naming the cause unless a kernel can run (`backend =
+    "compiled"`: a C compiler and the CPU backend)."""
+    if not available():
+        raise KernelUnavailable(
+            "`backend = 'compiled'` needs a C compiler and the CPU backend "
+            f"(compiler: {compiler()}, JAX backend: {jax.default_backend()}); use "
+            "backend = 'auto' or 'xla'."
+        )
+
+
 def available() -> bool:
     """Whether eager CPU chunks can use the compiled kernel on this machine."""
     return compiler() is not None and jax.default_backend() == "cpu"

@@ -463,12 +463,7 @@ def _lockstep_kernel(model, settings, params, y0):
     layout (`EnsembleSettings.backend = "compiled"`), or `KernelUnavailable` saying why."""
     from . import _lockstep, compiled
 
-    if not compiled.available():
-        raise compiled.KernelUnavailable(
-            "`backend = 'compiled'` needs a C compiler and the CPU backend "
-            f"(compiler: {compiled.compiler()}, JAX backend: {jax.default_backend()}); use "
-            "backend = 'auto' or 'xla'."
-        )
+    compiled.require()
     if not _lockstep.applies(model):
         raise compiled.KernelUnavailable(
             f"model {model.name!r} reads a dense output (`dense_output`) without naming the "

@@ -795,12 +795,8 @@ def _kernel(form, settings, params, state):
             f"no C compiler found (JAX backend {jax.default_backend()}); set $CC or install gcc"
         )
         return None
-    if settings.backend == "compiled" and not compiled.available():
-        raise compiled.KernelUnavailable(
-            "`backend = 'compiled'` needs a C compiler and the CPU backend "
-            f"(compiler: {compiled.compiler()}, JAX backend: {jax.default_backend()}); use "
-            "backend = 'auto' or 'xla'."
-        )
+    if settings.backend == "compiled":
+        compiled.require()
     form_dyn, form_static = eqx.partition(form, eqx.is_array)
     lanes = compiled.lanes(settings.dtype)
     # Settings that only steer the driver (tiles, refinement) do not change the kernel.
