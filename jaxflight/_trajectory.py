@@ -361,12 +361,12 @@ def firing_table(
       cores available, `os.sched_getaffinity`; 1 runs all shots in one program).
 
     Every shot is the case's launch with its elevation replaced, integrated under
-    `jax.vmap` in one compiled program (adaptive steps per shot; a second call with the
-    same number of elevations reuses the compilation). The shots are dealt into one equal
-    part per CPU core (every `threads`-th elevation; the last part padded with a copy of
-    the first shot, discarded), run concurrently: 100 elevations of the 105 mm 6-DOF in
-    2.2 s instead of 3.95 s on 2 cores (`benchmarks/threads_ab.py`), with bitwise the same
-    table (tested). A shot that has not landed at
+    `jax.vmap` in one compiled program (adaptive steps per shot). The shots are dealt
+    into one equal part per CPU core (every `threads`-th elevation), each a multiple of 8
+    shots (padded with copies of its first shot, discarded: a second call with up to 8
+    shots per part, whatever their number, reuses the compilation), run concurrently:
+    100 elevations of the 105 mm 6-DOF in 1.41 s instead of 3.54 s on 2 cores
+    (`benchmarks/threads_ab.py`), with bitwise the same table (tested). A shot that has not landed at
     `duration` has result `max_duration` and its "impact" values are those at `duration`.
     A [`jaxflight.PlausibilityWarning`][] names each coefficient table (or the
     atmosphere) whose range the shots left.
@@ -396,17 +396,23 @@ def _firing_table(case, elevations, settings: dict) -> tuple[FiringTable, dict]:
     return table, extremes
 
 
+_PART_QUANTUM = 8  # shots per part, rounded up to a multiple of this (one program)
+
+
 def _dealt_table_run(case, elevations: np.ndarray, s: dict, threads: int):
     """`_table_run` of every shot, the shots dealt into `threads` equal parts run
     concurrently (one compiled program): part i holds elevations i, i + T, i + 2T, …, so
-    every part has shots of every length (a vmapped part runs until its longest lands)."""
+    every part has shots of every length (a vmapped part runs until its longest lands).
+    A part holds a multiple of `_PART_QUANTUM` shots (padded with copies of its own first
+    shot, discarded, so the padding never lengthens the part): tables of 1 to 8 shots per
+    part share one program, 9 to 16 the next, whatever the thread count."""
     model = case.model()
     n = len(elevations)
     parts = max(1, min(threads, n))
-    size = -(-n // parts)
+    size = _PART_QUANTUM * -(-n // (parts * _PART_QUANTUM))
     p = np.arange(parts * size)
     index = (p % size) * parts + p // size  # slot j of part i holds shot j*parts + i
-    index[index >= n] = 0  # padding: the first shot again, discarded
+    index = np.where(index < n, index, p // size)  # padding: part i's first shot, i
     dealt = jnp.asarray(elevations[index])
 
     def run(i):
@@ -414,9 +420,10 @@ def _dealt_table_run(case, elevations: np.ndarray, s: dict, threads: int):
         return jax.block_until_ready(_table_run(model, case.config, case.initial, e_i, s))
 
     if parts == 1:
-        return run(0)
-    program = (model, case.config, case.initial, dealt[:size], s)
-    outs = map_in_threads(run, [(i,) for i in range(parts)], program)
+        outs = [run(0)]
+    else:
+        program = (model, case.config, case.initial, dealt[:size], s)
+        outs = map_in_threads(run, [(i,) for i in range(parts)], program)
     k = np.arange(n)
     take = jnp.asarray((k % parts) * size + k // parts)  # where shot k was dealt
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[take], *outs)

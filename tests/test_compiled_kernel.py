@@ -179,18 +179,22 @@ def resonance(table1_case):
     """40 samples through resonance, 6 s: 10 diverge and are refined (levels 2–4)."""
     params, state = _case(table1_case, 40, seed=11)
     settings = engine.EnsembleSettings(duration=6.0, lock_in_window=1.5)
-    runs = {
-        be: engine.run_chunk(
+    runs, traces = {}, {}
+    for be in ("compiled", "xla"):
+        before = engine.trace_count()
+        runs[be] = engine.run_chunk(
             jf.CoupledYawRoll(), params, *state, dataclasses.replace(settings, backend=be)
         )
-        for be in ("compiled", "xla")
-    }
-    return params, state, settings, runs
+        traces[be] = engine.trace_count() - before
+    return params, state, settings, runs, traces
 
 
 def test_kernel_agrees_with_xla(resonance):
-    _, _, _, runs = resonance
+    _, _, _, runs, traces = resonance
     c, x = runs["compiled"], runs["xla"]
+    # Eager XLA takes the level as data, as the kernel does: one program per sample count
+    # (the chunk of 40, the refinement groups padded to 16), none per level (2, 3 and 4).
+    assert traces["xla"] == 2, traces
     for name in ("result", "step_level", "refinements", "lock_in"):
         np.testing.assert_array_equal(getattr(c, name), getattr(x, name), err_msg=name)
     res = np.asarray(x.result)
@@ -206,7 +210,7 @@ def test_kernel_agrees_with_xla(resonance):
 
 
 def test_kernel_results_do_not_depend_on_neighbours_or_threads(resonance):
-    params, state, settings, runs = resonance
+    params, state, settings, runs, _ = resonance
     s = dataclasses.replace(settings, backend="compiled")
     ref = runs["compiled"]
     order = np.random.default_rng(3).permutation(40)[:27]  # another size, order, padding

@@ -14,6 +14,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jaxflight  # noqa: E402
 from jaxflight._case import parse_case  # noqa: E402
+from jaxflight._ensemble import contract_engine  # noqa: E402
 from jaxflight._ensemble.contract_engine import run_model_chunk  # noqa: E402
 from jaxflight._ensemble.sampling import apply_samples_model  # noqa: E402
 from jaxflight._ensemble.trajectory_stats import (  # noqa: E402
@@ -82,9 +83,10 @@ def chunk(case, settings):
 
 
 def _simulated(case, rtol, atol, solver=None, n=None):
-    """`simulate` of the first `n` samples (all by default), vmapped."""
+    """`simulate` of the first `n` samples (all by default), vmapped (the tolerances are
+    arguments: one compiled program serves every tolerance)."""
 
-    def one(v, f):
+    def one(v, f, rtol, atol):
         config, initial = case.replaced({"muzzle_velocity": v, "CD_factor": f})
         return jaxflight.simulate(
             case.model(),
@@ -97,7 +99,8 @@ def _simulated(case, rtol, atol, solver=None, n=None):
             solver=solver,
         )
 
-    return jax.jit(jax.vmap(one))(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]))
+    run = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None)))
+    return run(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]), rtol, atol)
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +176,12 @@ def test_threads_do_not_change_any_sample(case, settings, chunk):
     factor = np.concatenate([CD_FACTOR, np.ones(28)])
     params, y0 = _inputs(case, v0, factor)
     one = run_model_chunk(case.model(), params, y0, settings, threads=1)
+    traced = contract_engine.trace_count()
     outs = [run_model_chunk(case.model(), params, y0, settings, threads=t) for t in (2, 3)]
+    # Groups of one size dealt to the threads: one program for every thread count and for
+    # a subset of the chunk (the first 24 samples).
+    run_model_chunk(case.model(), *jax.tree.map(lambda x: x[:24], (params, y0)), settings)
+    assert contract_engine.trace_count() == traced
     n = len(V0)  # `chunk`: the first 12 alone, default threads
     for k in chunk.summaries:
         np.testing.assert_array_equal(np.asarray(chunk.summaries[k]), one.summaries[k][:n])

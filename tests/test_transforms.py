@@ -22,7 +22,9 @@ def _init(k1=0.12, roll_rate=6.0):
 
 @pytest.mark.parametrize("model", ALL_MODELS, ids=MODEL_IDS)
 def test_jit_equals_eager(table1_case, model):
-    kw = dict(duration=0.2, ts=jnp.linspace(0.0, 0.2, 5), rtol=1e-8, solver=diffrax.Tsit5())
+    # As many save points as `TS`: the jitted run is the program `test_vmap_equals_loop`'s
+    # single runs use (the duration and tolerances are data).
+    kw = dict(duration=0.2, ts=jnp.linspace(0.0, 0.2, TS.size), rtol=1e-8, solver=diffrax.Tsit5())
     jitted = jf.simulate(model, table1_case.config, _init(), **kw)
     with jax.disable_jit():
         eager = jf.simulate(model, table1_case.config, _init(), **kw)

@@ -13,9 +13,10 @@ equations `simulate` integrates: no second copy of the physics), `stop_events`,
   are retried shorter, so a drag table's kinks cost a few rejected steps of that sample
   only), its stop events located by diffrax's root finder, its summaries from the
   model's `solution` on 201 save points plus the step-point interpolation (an apex between
-  save points is found, not sampled). Groups of samples are vmapped one after another so
-  the dense-output buffers stay within `_GROUP_BYTES`; samples that run out of steps are
-  rerun with a 4× step budget (up to `_MAX_STEPS`), eagerly. Measured against the first
+  save points is found, not sampled). Groups of 16 or 32 samples (within `_GROUP_BYTES` of
+  dense-output buffers) are vmapped one after another by one program whatever the chunk
+  size; samples that run out of steps are rerun with a 4× step budget (up to
+  `_MAX_STEPS`), eagerly. Measured against the first
   version of this engine (fixed steps of DOP853 refined by powers of two until the error
   estimate met the tolerance): the Mach-table kinks drove whole samples to 2^7 times the
   base number of steps (7 point-mass trajectories/s), and a fixed save grid missed a
@@ -329,10 +330,11 @@ def run_model_chunk(
       flight), `rtol`, `atol`, `error_control`, `max_refinements`, `dtype`,
       `segment` (steps between saved states), `solver` (the adaptive path's solver).
     - `threads`: CPU threads of the adaptive path called eagerly (default: the cores
-      available). The samples are split into up to that many equal parts of whole lane
-      groups of 16 (padded with copies of sample 0, discarded) integrated concurrently
-      by one compiled program; per-sample results do not depend on it (tested bitwise).
-      Traced, one program runs every sample.
+      available). The samples are vmapped in groups of one size (16 or 32 samples, the
+      last padded with copies of its first sample, discarded), dealt to that many
+      threads; one compiled program serves every chunk size and thread count, and
+      per-sample results do not depend on either (tested bitwise). Traced, one program
+      runs every sample.
 
     With `settings.error_control` (the default) every sample is integrated adaptively as
     `simulate` integrates it (`settings.solver`, default Tsit5 as in `simulate`, with a
@@ -419,27 +421,39 @@ _adaptive = eqx.filter_jit(_adaptive_impl)
 
 
 def _adaptive_in_parts(model, settings, max_steps, params, y0, threads):
-    """`_adaptive` of every sample, in up to `threads` equal parts run concurrently
-    (XLA-CPU runs one computation per core; the parts share one compiled program), each
-    padded to whole lane groups with copies of sample 0 (discarded)."""
+    """`_adaptive` of every sample, in groups of one size dealt to up to `threads`
+    threads (XLA-CPU runs one computation per core), each thread running its groups one
+    after another.
+
+    Every group has the same size (16 or `_MAX_GROUP` samples, within the dense-output
+    bound; the last padded with copies of its own first sample, discarded), so one
+    compiled program serves any chunk size, thread count and retry subset of a model and
+    its settings, and every sample takes the same vectorised code path: results do not
+    depend on the number of threads or the chunk (tested bitwise).
+    """
     n = y0.shape[0]
-    # Parts of whole SIMD lane groups: every sample then takes the same vectorised code
-    # path whatever the part it is in (a remainder loop rounds differently: 3e-15 seen),
-    # so results do not depend on the number of threads.
-    parts = max(1, min(threads, -(-n // _LANES)))
-    size = _LANES * -(-n // (parts * _LANES))
-    full = np.concatenate([np.arange(n), np.zeros(parts * size - n, np.int64)])
-    params, y0 = jax.tree.map(lambda x: jnp.asarray(x)[full], (params, y0))
-    group = _group_size(model, size, max_steps)
+    group = _group_size(model, _LANES * -(-n // _LANES), max_steps)
+    if group >= _LANES:
+        group -= group % _LANES  # whole SIMD lane groups (a remainder loop rounds apart)
+    n_groups = -(-n // group)
+    starts = np.arange(n_groups) * group
+    index = starts[:, None] + np.arange(group)[None, :]
+    index = np.where(index < n, index, starts[:, None])  # padding: the group's first sample
+    params, y0 = jax.tree.map(jnp.asarray, (params, y0))
+    parts = max(1, min(threads, n_groups))
 
     def run(i):
-        sl = slice(i * size, (i + 1) * size)
-        p, y = jax.tree.map(lambda x: x[sl], (params, y0))
-        return jax.block_until_ready(_adaptive(model, settings, max_steps, group, p, y))
+        outs = []
+        for g in range(i, n_groups, parts):
+            p, y = jax.tree.map(lambda x: x[index[g]], (params, y0))
+            outs.append(jax.block_until_ready(_adaptive(model, settings, max_steps, group, p, y)))
+        return outs
 
-    program = (model, settings, max_steps, group, params, y0[:size])
+    first = jax.tree.map(lambda x: x[index[0]], (params, y0))
+    program = (model, settings, max_steps, group, *first)
     outs = map_in_threads(run, [(i,) for i in range(parts)], program)
-    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *outs)
+    ordered = [outs[g % parts][g // parts] for g in range(n_groups)]
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *ordered)
 
 
 def _lockstep_settings(settings):

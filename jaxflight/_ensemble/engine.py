@@ -385,7 +385,8 @@ def _run_tile(form, settings, level, params, xi0, dxi0, phi0, pbar0, early_exit=
     n_samples = xi0.shape[0]
     # Refinement level `level` halves the step `level` times; the history stays on the
     # level-0 grid (every `2^level` times as many steps per segment).
-    # `level` is a Python int, or a traced int32 for the compiled kernel (one program for
+    # `level` is a Python int (under transformations: reverse mode needs the fixed-length
+    # scans), or a traced int32 in eager calls and the compiled kernel (one program for
     # every level: the steps of a segment become a loop with a data-dependent trip count).
     dynamic = not isinstance(level, int)
     n_seg = settings.num_segments
@@ -851,7 +852,8 @@ def _dispatch(form, settings, level, params, state, threads):
     tile = settings.tile or n
     n_tiles = -(-n // tile)
     parts = min(threads, n_tiles)
-    args = (form, settings, level, params, *state)
+    # The level as data, as in the kernel: one XLA program serves every refinement level.
+    args = (form, settings, jnp.asarray(level, jnp.int32), params, *state)
     if parts <= 1:
         return _run(*args)
     return _run_threaded(args, n, parts, -(-n_tiles // parts) * tile)
