@@ -83,10 +83,9 @@ def chunk(case, settings):
 
 
 def _simulated(case, rtol, atol, solver=None, n=None):
-    """`simulate` of the first `n` samples (all by default), vmapped (the tolerances are
-    arguments: one compiled program serves every tolerance)."""
+    """`simulate` of the first `n` samples (all by default), vmapped."""
 
-    def one(v, f, rtol, atol):
+    def one(v, f):
         config, initial = case.replaced({"muzzle_velocity": v, "CD_factor": f})
         return jaxflight.simulate(
             case.model(),
@@ -99,8 +98,7 @@ def _simulated(case, rtol, atol, solver=None, n=None):
             solver=solver,
         )
 
-    run = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None)))
-    return run(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]), rtol, atol)
+    return jax.jit(jax.vmap(one))(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]))
 
 
 @pytest.fixture(scope="module")
