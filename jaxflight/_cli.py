@@ -71,8 +71,9 @@ def cache_dir() -> Path:
     """
     if os.environ.get("JAXFLIGHT_CACHE_DIR"):
         return Path(os.environ["JAXFLIGHT_CACHE_DIR"]).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base).expanduser() / "jaxflight" / "jax"
+    from ._files import user_cache_root
+
+    return user_cache_root() / "jax"
 
 
 def configure_jax(*, cache: bool = True) -> Path | None:

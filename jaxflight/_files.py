@@ -24,6 +24,13 @@ class OutputPathError(ValueError):
     """An output path cannot be written; the message names the path, option and fix."""
 
 
+def user_cache_root() -> Path:
+    """`$XDG_CACHE_HOME/jaxflight`, else `~/.cache/jaxflight`: where the CLI's compilation
+    cache, kept programs and the compiled kernels live (each in its own subdirectory)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base).expanduser() / "jaxflight"
+
+
 def check_output_path(
     path: str | os.PathLike, *, suffixes: Sequence[str] | None = None, what: str = "output"
 ) -> Path:

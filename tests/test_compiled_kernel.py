@@ -105,6 +105,9 @@ def _lookups(a, b, tables, j):
         jax.vmap(put_row)(tables, j, a),
         tables.at[:, 2].set(b),
         looped,
+        # integer extrema: the accumulator starts at the dtype's own bounds
+        jnp.min(j),
+        jnp.max(j - 20),
     )
 
 

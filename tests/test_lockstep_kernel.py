@@ -150,3 +150,33 @@ def test_six_dof_kernel_matches_diffrax_105mm():
         np.asarray(xla.summaries["max_total_aoa_deg"]),
         atol=1e-3,
     )
+
+
+@pytest.mark.slow
+def test_kernel_against_scipy_from_raw_inputs_and_a_broken_drag_table():
+    """The point-mass kernel against `solve_ivp(DOP853)` written from the shipped case's raw
+    values (`test_point_mass._scipy_reference`: ISA troposphere, the C_D table), and the
+    same comparison failing for a drag table doubled in the kernel's inputs."""
+    from .test_point_mass import CD, DIAMETER, DURATION, ELEVATION, MACH, MASS, V0, _scipy_reference
+
+    model = jaxflight.PointMass()
+    vehicle = jaxflight.Vehicle(diameter=DIAMETER, mass=MASS, Ix=0.02326, Iy=0.23118)
+    launch = jaxflight.LaunchState(muzzle_velocity=V0, elevation=ELEVATION)
+
+    def params_of(cd):
+        drag = jaxflight.MachTable(jnp.asarray(MACH), cd)
+        config = jaxflight.PointMassConfiguration(vehicle=vehicle, drag=drag, wind=jnp.zeros(3))
+        return model.parameters(config)
+
+    cds = jnp.asarray(np.stack([CD] * 8 + [2.0 * CD] * 8))
+    params = jax.vmap(params_of)(cds)
+    y0 = jax.vmap(lambda p: model.init(p, launch))(params)
+    s = jaxflight.EnsembleSettings(duration=DURATION, rtol=1e-10, atol=1e-10, backend="compiled")
+    out = run_model_chunk(model, params, y0, s)
+    ref = _scipy_reference((0.0, 0.0, 0.0))
+    assert np.all(np.asarray(out.result) == jaxflight.RESULTS.code("successful"))
+    for key in ("range", "time_of_flight", "max_height", "impact_speed"):
+        got = np.asarray(out.summaries[key])
+        np.testing.assert_allclose(got[:8], ref[key], rtol=1e-7, err_msg=key)
+        # the doubled table is caught: far outside the same tolerance
+        assert np.all(np.abs(got[8:] / ref[key] - 1.0) > 1e-2), key

@@ -258,6 +258,22 @@ class _Gen:
             k = j
 
 
+def _extreme_identity(dtype, low):
+    """C literal of the identity of max (`low`) or min over `dtype`: ∓infinity for floats,
+    the integer bounds for integers (converting an infinity to an integer is undefined)."""
+    dtype = np.dtype(dtype)
+    if dtype.kind == "f":
+        return "(-INFINITY)" if low else "INFINITY"
+    if dtype == np.bool_:
+        return "0" if low else "1"
+    info = np.iinfo(dtype)
+    if low and info.min == -(2**63):
+        return "INT64_MIN"  # its literal does not parse (-(9223372036854775808) overflows)
+    if not low and info.max == 2**64 - 1:
+        return "UINT64_MAX"
+    return _c_literal(info.min if low else info.max, dtype)
+
+
 def _lit(x, dtype):
     return _Val((), np.dtype(dtype), lit=_c_literal(x, dtype), litval=x)
 
@@ -1280,7 +1296,7 @@ class Translator:
             ins,
             p,
             avals,
-            "(-INFINITY)",
+            _extreme_identity(avals[0].dtype, low=True),
             "(({0}) != ({0}) ? ({0}) : (({1}) != ({1}) || ({1}) > ({0}) ? ({1}) : ({0})))",
         )
 
@@ -1291,7 +1307,7 @@ class Translator:
             ins,
             p,
             avals,
-            "INFINITY",
+            _extreme_identity(avals[0].dtype, low=False),
             "(({0}) != ({0}) ? ({0}) : (({1}) != ({1}) || ({1}) < ({0}) ? ({1}) : ({0})))",
         )
 

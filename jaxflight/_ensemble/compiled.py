@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._files import user_cache_root
 from .._kept_programs import _cpu_flags
 from .._threads import map_in_threads
 from . import _codegen
@@ -117,8 +118,7 @@ def cache_dir() -> Path | None:
     env = os.environ.get(CACHE_ENV)
     if env is not None:
         return None if env.strip().lower() in ("", "0", "off", "none") else Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "jaxflight" / "kernels"
+    return user_cache_root() / "kernels"
 
 
 def require() -> None:
