@@ -92,6 +92,13 @@ class AbstractAtmosphere(eqx.Module):
     def speed_of_sound(self, altitude: Float[ArrayLike, "*b"]) -> Float[Array, "*b"]:
         """Speed of sound (m/s) at geometric altitude `altitude` (m)."""
 
+    def density_and_speed_of_sound(
+        self, altitude: Float[ArrayLike, "*b"]
+    ) -> tuple[Float[Array, "*b"], Float[Array, "*b"]]:
+        """Density (kg/m³) and speed of sound (m/s) at geometric altitude `altitude` (m),
+        for a right-hand side that needs both (a model may compute them together)."""
+        return self.density(altitude), self.speed_of_sound(altitude)
+
 
 class _ISA1976Layers(AbstractAtmosphere):
     """The U.S. Standard Atmosphere 1976's layer walk, shared by [`jaxflight.ISA1976`][]
@@ -128,6 +135,12 @@ class _ISA1976Layers(AbstractAtmosphere):
 
     def speed_of_sound(self, altitude):
         return jnp.sqrt(_GAMMA * _R * self.temperature(altitude))
+
+    def density_and_speed_of_sound(self, altitude):
+        # One layer walk for both: the C kernels have no common-subexpression pass, and
+        # the walk (a layer search, an `exp`, a `log`) is a tenth of a 6-DOF right-hand side.
+        temp, pressure = self._state(altitude)
+        return pressure / (_R * temp), jnp.sqrt(_GAMMA * _R * temp)
 
 
 class ISA1976(_ISA1976Layers):

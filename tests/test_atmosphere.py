@@ -55,3 +55,24 @@ def test_exponential_atmosphere():
 def test_altitude_out_of_range():
     with pytest.raises(ValueError, match="altitude"):
         jf.FlightCondition.from_mach_altitude(0.8, 120000.0)
+
+
+@pytest.mark.parametrize(
+    "atm",
+    [
+        jf.ISA1976(),
+        jf.ISA1976Deviations(temperature_offset=15.0, sea_level_pressure=100000.0),
+        jf.ExponentialAtmosphere(),
+    ],
+    ids=["isa", "isa_deviations", "exponential"],
+)
+def test_density_and_speed_of_sound_together_are_the_separate_values(atm):
+    # The right-hand sides take both from one call (one layer walk): the same numbers.
+    h = jnp.array([-1000.0, 0.0, 5000.0, 11000.0, 15000.0, 40000.0])
+    rho, a = jax.jit(jax.vmap(atm.density_and_speed_of_sound))(h)
+    np.testing.assert_array_equal(np.asarray(rho), np.asarray(jax.jit(atm.density)(h)))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(jax.jit(atm.speed_of_sound)(h)))
+    # and the speed of sound is √(γ R T) of the standard (R = 8314.32/28.9644, γ = 1.4)
+    if isinstance(atm, jf.ISA1976):
+        t = np.asarray(atm.temperature(h))
+        np.testing.assert_allclose(np.asarray(a), np.sqrt(1.4 * 8314.32 / 28.9644 * t), rtol=1e-14)

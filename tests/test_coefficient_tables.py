@@ -134,3 +134,11 @@ def test_coefficient_registry_drives_keys_docs_and_fields():
     # `--free` names: each coefficient, the trim, and each coefficient's `<key>_factor`.
     factors = {f"{n}_factor" for n in jf.COEFFICIENTS}
     assert set(jf.FREE_NAMES) == set(jf.COEFFICIENTS) | {"trim"} | factors
+
+
+def test_a_nan_flight_condition_gives_nan_not_a_held_value():
+    # A NaN Mach number or angle of attack must reach the state (and its non-finite flag),
+    # not be hidden by a table's held end.
+    assert np.isnan(float(jf.MachTable(MACH, VALUES[:, 0])(jnp.nan)))
+    table = jf.MachAoaTable(MACH, AOA, VALUES)
+    assert np.isnan(float(table(jnp.nan, 0.1))) and np.isnan(float(table(1.0, jnp.nan)))

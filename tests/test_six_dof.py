@@ -5,6 +5,7 @@ The default-suite tests share one configuration structure (every coefficient a M
 of the same length, one save grid), so their forward runs share one compilation.
 """
 
+import dataclasses
 import json
 import tomllib
 from pathlib import Path
@@ -339,3 +340,34 @@ def test_simulate_cli_json_summary(capsys):
     assert main(["simulate", str(CASES / "m1_105mm.toml")]) == 0
     text = capsys.readouterr().out
     assert all(f"\n{key}" in text for key in (*keys, "max_total_aoa_deg"))
+
+
+def test_optional_terms_are_skipped_only_when_zero():
+    # `parameters()` names the optional terms (Maple–Synge, c.g. offset, trim) that a
+    # configuration may need. Skipping the zero ones changes nothing; a traced (dispersed)
+    # c.g. offset keeps its term and moves the moment as a concrete one does.
+    model = jf.SixDof()
+    base = jf.SixDofConfiguration(vehicle=jf.Vehicle(**VEHICLE), aero=_aero(**SHELL))
+    p = model.parameters(base)
+    assert p.terms == frozenset()
+    shot = jf.SixDofLaunch(
+        muzzle_velocity=300.0, elevation=0.3, twist=20.0, yaw=(0.02, 0.05), yaw_rate=(1.0, 2.0)
+    )
+    y = model.init(p, shot)
+    every = dataclasses.replace(p, terms=frozenset(("maple_synge", "cg_offset", "trim")))
+    # Under jit the leaves are traced, so the zero terms are computed unless skipped.
+    skipped = jax.jit(jf.six_dof_rhs)(0.0, y, p)
+    computed = jax.jit(jf.six_dof_rhs)(0.0, y, every)
+    np.testing.assert_array_equal(np.asarray(skipped), np.asarray(computed))
+
+    def rhs(c):
+        q = model.parameters(eqx.tree_at(lambda k: k.cg_offset, base, c))
+        assert "cg_offset" in q.terms  # traced: possibly nonzero
+        return jf.six_dof_rhs(0.0, y, q)
+
+    out = np.asarray(jax.vmap(rhs)(jnp.array([0.0, 2e-3])))
+    np.testing.assert_allclose(out[0], np.asarray(skipped), rtol=1e-14, atol=1e-12)
+    offset = model.parameters(eqx.tree_at(lambda k: k.cg_offset, base, 2e-3))
+    assert offset.terms == frozenset({"cg_offset"})
+    np.testing.assert_allclose(out[1], np.asarray(jf.six_dof_rhs(0.0, y, offset)), rtol=1e-14)
+    assert np.max(np.abs(out[1, 9:12] - out[0, 9:12])) > 1e-3 * np.max(np.abs(out[0, 9:12]))

@@ -54,7 +54,8 @@ _FIRST_MAX_STEPS = 16_384  # step budget of a first pass; 4x per retry up to _MA
 _MAX_STEPS = 1_048_576
 _GROUP_BYTES = 256 * 1024**2  # dense-output buffers of one vmapped group of samples
 # Samples vmapped together: 256 dispersed 6-DOF shots of `m1_105mm` (Dopri8, 2 threads) ran
-# at 21, 38, 29 and 16 shots/s in groups of 16, 32, 64 and 128 (the buffer bound's 128).
+# at 21, 38, 29 and 16 shots/s in groups of 16, 32, 64 and 128 (the buffer bound made that
+# 120: three groups, one thread ran two); 1,024 shots: 60-63 (32) and 60-69 (64) shots/s.
 _MAX_GROUP = 32
 _ROOT_ITERATIONS = 24  # Illinois iterations locating a stop crossing on a partial step
 _TRACES = {"run_model_chunk": 0}

@@ -185,8 +185,7 @@ class TrajectoryEnvironment(eqx.Module):
 
     def air(self, y: Float[ArrayLike, ""]) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """Density (kg/m³) and speed of sound (m/s) at height `y` above the muzzle."""
-        h = self.height(y)
-        return self.atmosphere.density(h), self.atmosphere.speed_of_sound(h)
+        return self.atmosphere.density_and_speed_of_sound(self.height(y))
 
     def wind_at(self, y: Float[ArrayLike, "*b"]) -> Float[Array, "*b 3"]:
         """Wind velocity (m/s) at height(s) `y` above the muzzle."""

@@ -274,11 +274,23 @@ class SixDofLaunch(eqx.Module):
                 )
 
 
+#: The optional terms of the 6-DOF right-hand side (`SixDofParameters.terms`).
+OPTIONAL_TERMS = ("maple_synge", "cg_offset", "trim")
+
+
 class SixDofParameters(eqx.Module):
     """What the 6-DOF equations consume (SI): diameter (m), mass (kg), I_x, I_y (kg m²),
     the aerodynamics and the environment (air, wind, gravity, Coriolis along the path,
     `_trajectory_env.TrajectoryEnvironment`), the c.g. offset c (m) and the height of the
-    ground above the muzzle (m; `None`: 0)."""
+    ground above the muzzle (m; `None`: 0).
+
+    `terms` (static) names the optional terms that may be nonzero, of `"maple_synge"`,
+    `"cg_offset"` and `"trim"`; the right-hand side skips the others.
+    [`SixDof.parameters`][jaxflight.SixDof] sets it from the configuration, where a zero
+    that is not dispersed or differentiated is still a number. In a solve, an ensemble or
+    under `jit` the leaves here are traced and a zero can no longer be recognised, so the
+    default (all three) computes every term. Replace a leaf of this pytree directly
+    (`eqx.tree_at`) only among the terms it names; change the configuration otherwise."""
 
     diameter: Float[Array, ""]
     mass: Float[Array, ""]
@@ -288,6 +300,7 @@ class SixDofParameters(eqx.Module):
     environment: TrajectoryEnvironment
     cg_offset: Float[ArrayLike, ""] = 0.0
     ground: Float[ArrayLike, ""] | None = None
+    terms: frozenset[str] = eqx.field(static=True, default=frozenset(OPTIONAL_TERMS))
 
 
 class SixDofSolution(eqx.Module):
@@ -486,12 +499,14 @@ def six_dof_rhs(
         )
     )
     reference = y[13:16]
-    if has_roll_orientation_terms(a):
+    terms = params.terms
+    if "maple_synge" in terms and has_roll_orientation_terms(a):
         ms = (c(a.CNgd2), c(a.Cmgd2), c(a.Clgd4))
         f_ms, m_ms = maple_synge_terms(v, x_hat, reference, y[12], q, d, ms)
         force = force + f_ms
         moment = moment + m_ms
-    offset, trimmed = not _is_zero(params.cg_offset), has_trim(a)
+    offset = "cg_offset" in terms and not _is_zero(params.cg_offset)
+    trimmed = "trim" in terms and has_trim(a)
     if offset or trimmed:
         y_b, z_b = body_axes(x_hat, reference, y[12])
         if offset:
@@ -587,6 +602,18 @@ class SixDof(AbstractModel):
             ground=None
             if config.ground_altitude is None
             else _float(config.ground_altitude) - _float(config.altitude),
+            terms=frozenset(
+                name
+                for name, possible in zip(
+                    OPTIONAL_TERMS,
+                    (
+                        has_roll_orientation_terms(config.aero),
+                        not _is_zero(config.cg_offset),
+                        has_trim(config.aero),
+                    ),
+                )
+                if possible
+            ),
         )
 
     def init(self, params: SixDofParameters, initial: SixDofLaunch):
