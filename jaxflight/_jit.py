@@ -56,9 +56,15 @@ def eager_jit(fn: _F) -> _F:
 
 
 @eager_jit
-def model_parameters(model, config):
-    """`model.parameters(config)`, as one program when called eagerly."""
+def _parameters_program(model, config):
     return model.parameters(config)
+
+
+def model_parameters(model, config):
+    """`model.parameters(config)`, as one program when called eagerly, with the model's
+    static choices made from `config` as given (`AbstractModel.static_parameters`): inside
+    the program its numbers are traced, and a zero term could not be recognised."""
+    return model.static_parameters(_parameters_program(model, config), config)
 
 
 @eager_jit

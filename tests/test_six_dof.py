@@ -350,6 +350,13 @@ def test_optional_terms_are_skipped_only_when_zero():
     base = jf.SixDofConfiguration(vehicle=jf.Vehicle(**VEHICLE), aero=_aero(**SHELL))
     p = model.parameters(base)
     assert p.terms == frozenset()
+    # `simulate` builds the parameters in one program (its numbers traced there): the
+    # record still comes from the configuration as given.
+    from jaxflight._jit import model_parameters
+
+    assert model_parameters(model, base).terms == frozenset()
+    with_offset = eqx.tree_at(lambda k: k.cg_offset, base, 2e-3)
+    assert model_parameters(model, with_offset).terms == frozenset({"cg_offset"})
     shot = jf.SixDofLaunch(
         muzzle_velocity=300.0, elevation=0.3, twist=20.0, yaw=(0.02, 0.05), yaw_rate=(1.0, 2.0)
     )

@@ -160,6 +160,12 @@ class AbstractModel(eqx.Module):
     def parameters(self, config: Any) -> PyTree:
         """The parameters `vector_field` consumes, built from a configuration."""
 
+    def static_parameters(self, params: PyTree, config: Any) -> PyTree:
+        """`params` (built by `parameters`, possibly inside a program where the numbers of
+        `config` were traced) with the static choices that need the configuration's
+        concrete values, e.g. which optional terms are zero (default: `params` unchanged)."""
+        return params
+
     def check_parameters(self, params: PyTree) -> None:
         """Raise `ValueError` for bad concrete parameter values (default: no check)."""
 

@@ -287,9 +287,10 @@ class SixDofParameters(eqx.Module):
     `terms` (static) names the optional terms that may be nonzero, of `"maple_synge"`,
     `"cg_offset"` and `"trim"`; the right-hand side skips the others.
     [`SixDof.parameters`][jaxflight.SixDof] sets it from the configuration, where a zero
-    that is not dispersed or differentiated is still a number. In a solve, an ensemble or
-    under `jit` the leaves here are traced and a zero can no longer be recognised, so the
-    default (all three) computes every term. Replace a leaf of this pytree directly
+    that is not dispersed or differentiated is still a number (`static_parameters` again
+    from the configuration as given, when the parameters were built inside a program, as
+    `simulate` does). In a solve, an ensemble or under `jit` the leaves here are traced and
+    a zero can no longer be recognised, so the default (all three) computes every term. Replace a leaf of this pytree directly
     (`eqx.tree_at`) only among the terms it names; change the configuration otherwise."""
 
     diameter: Float[Array, ""]
@@ -413,6 +414,17 @@ def maple_synge_terms(v, x_hat, reference, roll_angle, q, d, coefficients):
         * (cm * (jnp.real(ic3) * a_hat + jnp.imag(ic3) * b_hat) + cl * induced * x_hat)
     )
     return force, moment
+
+
+def optional_terms(config: "SixDofConfiguration") -> frozenset[str]:
+    """The optional terms (`OPTIONAL_TERMS`) that `config` may need: those whose
+    coefficients or offset are not concrete zeros."""
+    possible = (
+        has_roll_orientation_terms(config.aero),
+        not _is_zero(config.cg_offset),
+        has_trim(config.aero),
+    )
+    return frozenset(name for name, p in zip(OPTIONAL_TERMS, possible) if p)
 
 
 def has_trim(aero: SixDofAerodynamics) -> bool:
@@ -602,19 +614,11 @@ class SixDof(AbstractModel):
             ground=None
             if config.ground_altitude is None
             else _float(config.ground_altitude) - _float(config.altitude),
-            terms=frozenset(
-                name
-                for name, possible in zip(
-                    OPTIONAL_TERMS,
-                    (
-                        has_roll_orientation_terms(config.aero),
-                        not _is_zero(config.cg_offset),
-                        has_trim(config.aero),
-                    ),
-                )
-                if possible
-            ),
+            terms=optional_terms(config),
         )
+
+    def static_parameters(self, params, config):
+        return dataclasses.replace(params, terms=optional_terms(config))
 
     def init(self, params: SixDofParameters, initial: SixDofLaunch):
         v0 = _float(initial.muzzle_velocity)
