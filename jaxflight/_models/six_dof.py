@@ -290,8 +290,9 @@ class SixDofParameters(eqx.Module):
     that is not dispersed or differentiated is still a number (`static_parameters` again
     from the configuration as given, when the parameters were built inside a program, as
     `simulate` does). In a solve, an ensemble or under `jit` the leaves here are traced and
-    a zero can no longer be recognised, so the default (all three) computes every term. Replace a leaf of this pytree directly
-    (`eqx.tree_at`) only among the terms it names; change the configuration otherwise."""
+    a zero can no longer be recognised, so the default (all three) computes every term.
+    Replace a leaf of this pytree directly (`eqx.tree_at`) only among the terms it names;
+    change the configuration otherwise."""
 
     diameter: Float[Array, ""]
     mass: Float[Array, ""]
