@@ -10,6 +10,17 @@ if _CACHE:
     # session runs equinox's checks in "nan" mode (non-finite results still fail tests).
     os.environ.setdefault("EQX_ON_ERROR", "nan")
 
+# The suite is compile-bound and its chunks are small: LLVM's optimisation passes cost more
+# than they save (XLA's backend compilation of two test modules 57 -> 38 s, their wall time
+# 90 -> 67 s). XLA's HLO passes still run, and results are IEEE arithmetic at either level
+# (no fast-math). `JAXFLIGHT_TEST_FULL_OPT=1` keeps XLA's default level.
+if os.environ.get("JAXFLIGHT_TEST_FULL_OPT", "").strip() in ("", "0"):
+    _flags = os.environ.get("XLA_FLAGS", "")
+    # what the user had, for the tests that run the program as users do (child processes)
+    os.environ.setdefault("JAXFLIGHT_TEST_USER_XLA_FLAGS", _flags)
+    if "xla_backend_optimization_level" not in _flags:
+        os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=0".strip()
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

@@ -70,7 +70,9 @@ def test_magnus_moment_for_neutral_nutation_damping(table1_case):
         bounds={"Cmpa": (0.0, 100.0)},
         optimizer=optax.lbfgs(),
         steps=50,
-        gtol=1e-14,
+        # just above the projected gradient's rounding floor at the minimum (7.5e-15 or
+        # 1.2e-14, by the compiler's optimisation level); the minimiser is checked below
+        gtol=1e-13,
     )
     assert r.converged, r.message
     assert r.x["Cmpa"] == pytest.approx(cmpa_exact, rel=1e-8)

@@ -13,6 +13,8 @@ import contextlib
 import io
 import json
 import math
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -46,6 +48,40 @@ def _cli_json(argv):
 
 def _simulate(name):
     return _cli_json(["simulate", str(CASES / f"{name}.toml"), "--json"])
+
+
+_SIMULATE_ALL = """
+import contextlib, io, json, sys
+from jaxflight._cli import main
+out = {}
+for path in sys.argv[1:]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["simulate", path, "--json", "--no-cache"])
+    out[path] = [code, json.loads(buf.getvalue())]
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    """`simulate --json` of the shipped cases in a child process at XLA's default
+    optimisation level. The suite compiles at LLVM -O0 (tests/conftest.py), and an adaptive
+    solve through the resonance passage reacts to the last bits: table1's final angle moved
+    by 2e-8 relative there. The recording is of the program users run."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = env.get("JAXFLIGHT_TEST_USER_XLA_FLAGS", env.get("XLA_FLAGS", ""))
+    paths = [str(CASES / f"{name}.toml") for name in SHIPPED]
+    run = subprocess.run(
+        [sys.executable, "-c", _SIMULATE_ALL, *paths],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+    )
+    assert run.returncode == 0, run.stderr[-4000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    return {name: tuple(got[path]) for name, path in zip(SHIPPED, paths)}
 
 
 def _stability(name):
@@ -107,9 +143,9 @@ def _recorded(name):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_simulate_outputs_unchanged(name):
+def test_simulate_outputs_unchanged(name, simulated):
     want = _recorded(f"simulate_{name}")
-    code, got = _simulate(name)
+    code, got = simulated[name]
     assert code == want["exit_code"]
     _compare(got, want["output"])
 
