@@ -31,8 +31,13 @@ _F = TypeVar("_F", bound=Callable)
 def _as_array(x):
     # Python floats as arrays, so that one program serves every case (`eqx.filter_jit`
     # would treat them as static and compile once per value). bool is an int: static.
-    if isinstance(x, float | complex):
-        return jnp.asarray(x)
+    # A NumPy float64/complex128 scalar (a float subclass: `np.radians(45.0)`) is taken as
+    # the Python number, weakly typed like it: otherwise 1.0 and np.float64(1.0) would
+    # differ in weak type and compile two programs.
+    if isinstance(x, float):
+        return jnp.asarray(float(x))
+    if isinstance(x, complex):
+        return jnp.asarray(complex(x))
     return x
 
 

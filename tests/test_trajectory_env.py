@@ -204,6 +204,30 @@ def test_coriolis_vacuum_corrections(latitude, azimuth):
     np.testing.assert_allclose(float(sol.drift), dz, rtol=1e-2)
 
 
+def test_numpy_scalars_share_the_program_of_python_floats():
+    # np.radians returns np.float64, a float subclass but strongly typed in JAX: taken as the
+    # Python number, it must not compile a second program (it did: a weak-type mismatch).
+    import jax.monitoring
+
+    zero = np.zeros_like(CD)
+    first = _run(cd=zero, coriolis=jf.Coriolis(latitude=0.7, azimuth=1.2))
+    traces = []
+
+    def listen(event, duration, **kwargs):
+        if event == "/jax/core/compile/jaxpr_trace_duration":
+            traces.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        again = _run(
+            cd=zero, coriolis=jf.Coriolis(latitude=np.float64(0.7), azimuth=np.float64(1.2))
+        )
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert traces == []
+    assert float(again.range) == float(first.range)
+
+
 def test_coriolis_bad_latitude():
     with pytest.raises(ValueError, match="latitude"):
         jf.Coriolis(latitude=2.0)

@@ -62,9 +62,14 @@ def test_divergence_is_reported_not_nan(table1_case):
         assert np.all(np.isfinite(np.asarray(arr)))
     assert not bool(np.all(sol.valid))
     assert float(np.max(sol.total_aoa)) > 1.0
-    # A stable start of the same case does not diverge.
+    # A stable start of the same case does not diverge (the same save grid: one program).
     ok = jf.simulate(
-        jf.CoupledYawRoll(), table1_case.config, jf.ModalInitialState(k1=0.1), duration=5.0
+        jf.CoupledYawRoll(),
+        table1_case.config,
+        jf.ModalInitialState(k1=0.1),
+        duration=5.0,
+        save_every=0.01,
+        aoa_limit=1.0,
     )
     assert int(ok.result) == jf.RESULTS.code("successful") and bool(np.all(ok.valid))
 
