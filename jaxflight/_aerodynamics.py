@@ -55,7 +55,10 @@ class MachTable(AbstractCoefficient):
             raise ValueError(f"MachTable `mach` must be strictly increasing: {self.mach}.")
 
     def __call__(self, mach, aoa=0.0):
-        return jnp.interp(mach, self.mach, self.values)
+        if self.mach.shape[0] == 1:
+            return self.values[0] + 0.0 * jnp.asarray(mach)  # one knot: a constant
+        i, w = _bracket(jnp.asarray(mach), self.mach)
+        return (1 - w) * self.values[i] + w * self.values[i + 1]
 
 
 def _strictly_increasing(name, axis, x):
@@ -69,14 +72,26 @@ def _strictly_increasing(name, axis, x):
 
 
 def _bracket(x, grid):
-    """Lower index and weight of `x` in `grid`, the weight clipped to [0, 1] (held ends)."""
-    # A binary search on long axes (the 105 mm's 49 and 73 α_t columns): the same index;
-    # the C kernel's right-hand side 1.5x faster, XLA's unchanged (32 and 31-36 shots/s).
-    method = "scan" if grid.shape[0] > 16 else "compare_all"
-    i = jnp.searchsorted(grid, x, side="right", method=method)
-    i = jnp.clip(i - 1, 0, grid.shape[0] - 2)
+    """Lower index `i` and weight `w` of `x` in `grid`: `x = (1 − w) grid[i] + w grid[i+1]`,
+    `w` held in [0, 1] (held ends; `i` in [0, n − 2]; NaN stays NaN).
+
+    The index counts the interior knots at or below `x` with plain comparisons: under `vmap`
+    one fused compare-and-sum over the knots, where a binary search (`jnp.searchsorted`,
+    `jnp.interp`) gathers once per halving. The 105 mm's 6-DOF right-hand side (eight Mach
+    tables, two Mach × α_t tables of 7 × 49 and 15 × 73) under XLA over 256 samples: 123 ns
+    per sample against 181 with `jnp.interp` and a binary search on the long axes (167
+    against 213 pinned to one core beside a CI run); the C kernel's 6-DOF run 1.35× faster.
+
+    The weight is held by `where`, not `jnp.clip`: on a knot (`w` exactly 0) `clip` splits
+    its derivative between the two sides and returns half the slope. `jnp.interp` takes the
+    slope of the interval to the right there, and so does this. With `clip` the 6-DOF's
+    exact ∂range/∂θ (`aim`, rtol 1e-10) left a central difference of converged runs by
+    8.6e-6 relative; with `where`, 3.6e-7 (`jnp.interp`: 3.0e-8; at this level the two
+    differ only in the last bits of the values, (1 − w)a + wb against a + w(b − a))."""
+    inner = grid[1:-1]
+    i = jnp.sum(x[..., None] >= inner, axis=-1, dtype=jnp.int32)
     w = (x - grid[i]) / (grid[i + 1] - grid[i])
-    return i, jnp.clip(w, 0.0, 1.0)
+    return i, jnp.where(w < 0.0, 0.0, jnp.where(w > 1.0, 1.0, w))
 
 
 class MachAoaTable(AbstractCoefficient):

@@ -83,6 +83,32 @@ def test_mach_table_interpolation_against_numpy(n):
     np.testing.assert_allclose(dv, basis, rtol=1e-12, atol=1e-14)
 
 
+def test_slope_on_a_knot_is_the_slope_to_its_right():
+    # On a knot both table kinds take the slope of the interval to the right, as jnp.interp
+    # does (a weight clipped by jnp.clip split it: half the slope, which moved the 6-DOF's
+    # exact d(range)/d(elevation) by 8.6e-6 relative). Slopes from the raw numbers.
+    mach = np.array([0.0, 0.5, 1.0, 2.0])
+    values = np.array([1.0, 2.0, 4.0, 3.0])
+    table = jf.MachTable(mach, values)
+    right = np.diff(values) / np.diff(mach)  # 2, 4, -1
+    on = jnp.asarray(mach)
+    got = np.asarray(jax.vmap(jax.grad(lambda m: table(m)))(on))
+    np.testing.assert_allclose(got, [right[0], right[1], right[2], right[2]], rtol=1e-14)
+    aoa = np.array([0.0, 0.1, 0.3])
+    grid = np.array([[1.0, 1.5, 2.5], [2.0, 2.4, 3.0], [4.0, 4.1, 5.0], [3.0, 3.0, 3.5]])
+    t2 = jf.MachAoaTable(mach, aoa, grid)
+    # at a = 0 (a knot), the slope in a along Mach row 1 is (2.4 - 2.0)/0.1 = 4
+    da = float(jax.grad(lambda a: t2(0.5, a))(0.0))
+    dm = float(jax.grad(lambda m: t2(m, 0.0))(0.5))
+    np.testing.assert_allclose([da, dm], [(2.4 - 2.0) / 0.1, (4.0 - 2.0) / 0.5], rtol=1e-13)
+
+
+def test_one_knot_mach_table_is_a_constant():
+    table = jf.MachTable([0.8], [0.31])
+    np.testing.assert_array_equal(np.asarray(table(jnp.asarray([0.1, 0.8, 3.0]))), 0.31)
+    assert float(jax.grad(lambda m: table(m))(0.8)) == 0.0
+
+
 def test_bad_tables_are_rejected():
     with pytest.raises(ValueError, match="aoa"):
         jf.MachAoaTable(MACH, [0.0, 0.2, 0.1], VALUES)

@@ -251,16 +251,24 @@ def test_six_dof_firing_table_drift_sides(m1):
 
 @pytest.mark.slow
 def test_six_dof_aim_slope_and_drift_correction(m1):
-    """`aim` on the 6-DOF (the case's Dopri8 at rtol 1e-8): the shot lands on the target,
-    its exact ∂range/∂θ matches a central difference of the converged solution (rtol 1e-11)
-    to 1e-5 (measured 7.0e-6), and a right-drifting shell is aimed left. (A difference at
-    the case's own tolerance measures the range's jitter between neighbouring step sequences,
+    """`aim` on the 6-DOF (the case's Dopri8 at rtol 1e-8): the shot lands on the target
+    and a right-drifting shell is aimed left. Its exact ∂range/∂θ, the derivative of the
+    discrete solution, is that of the converged solution (a central difference at rtol
+    1e-11) to 1e-5 at rtol 1e-10 (measured 3.6e-7; 8.6e-6 when a clipped table weight
+    halved the derivative on a knot) and to 1e-4 at the case's 1e-8, enough for Newton
+    (measured 0.7e-5, 1.3e-5 and 4.0e-5 for table lookups whose values differ only in the
+    last bits: the discretisation's floor, not the derivative's). (A difference at the
+    case's own tolerance measures the range's jitter between neighbouring step sequences,
     ~1e-4 m over 2h = 2e-5 rad: 5e-5 relative, not the derivative.)"""
     sol = jf.aim(m1, 9000.0)
     assert abs(sol.range - 9000.0) <= 0.05
     h = 1e-5
     pair = jf.firing_table(m1, [sol.elevation - h, sol.elevation + h], rtol=1e-11, atol=1e-11)
     fd = float(pair.range[1] - pair.range[0]) / (2 * h)
-    np.testing.assert_allclose(sol.range_slope, fd, rtol=1e-5)
+    np.testing.assert_allclose(sol.range_slope, fd, rtol=1e-4)
+    fine = jf.aim(m1, 9000.0, rtol=1e-10, atol=1e-10)
+    pair = jf.firing_table(m1, [fine.elevation - h, fine.elevation + h], rtol=1e-11, atol=1e-11)
+    fd = float(pair.range[1] - pair.range[0]) / (2 * h)
+    np.testing.assert_allclose(fine.range_slope, fd, rtol=1e-5)
     assert sol.drift > 0 and sol.deflection_correction_mil < 0
     np.testing.assert_allclose(sol.deflection_correction, -np.arctan2(sol.drift, sol.range))
