@@ -50,30 +50,39 @@ def _simulate(name):
     return _cli_json(["simulate", str(CASES / f"{name}.toml"), "--json"])
 
 
-_SIMULATE_ALL = """
-import contextlib, io, json, sys
-from jaxflight._cli import main
-out = {}
-for path in sys.argv[1:]:
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        code = main(["simulate", path, "--json", "--no-cache"])
-    out[path] = [code, json.loads(buf.getvalue())]
-print(json.dumps(out))
+_IN_CHILD = """
+import json, sys, tempfile
+from pathlib import Path
+import jax
+jax.config.update("jax_enable_x64", True)
+sys.path.insert(0, sys.argv[1])
+import test_recorded_outputs as t
+runs = {f"simulate_{n}": (lambda n=n: t._simulate(n)) for n in t.SHIPPED}
+runs["fit"] = t._fit
+runs["mc"] = lambda: t._mc(Path(tempfile.mkdtemp()))
+print(json.dumps({name: runs[name]() for name in sys.argv[2:]}))
 """
 
 
-@pytest.fixture(scope="module")
-def simulated():
-    """`simulate --json` of the shipped cases in a child process at XLA's default
+def _in_child(*names):
+    """Outputs `names` (keys of the recordings) computed in a child process at XLA's default
     optimisation level. The suite compiles at LLVM -O0 (tests/conftest.py), and an adaptive
     solve through the resonance passage reacts to the last bits: table1's final angle moved
     by 2e-8 relative there. The recording is of the program users run."""
+    import jax
+
     env = dict(os.environ)
     env["XLA_FLAGS"] = env.get("JAXFLIGHT_TEST_USER_XLA_FLAGS", env.get("XLA_FLAGS", ""))
-    paths = [str(CASES / f"{name}.toml") for name in SHIPPED]
+    # a cache beside the test session's (its own directory: the session's evicts entries),
+    # never the user's
+    if jax.config.jax_compilation_cache_dir:
+        env["JAX_COMPILATION_CACHE_DIR"] = str(
+            Path(jax.config.jax_compilation_cache_dir) / "default-opt"
+        )
+    else:
+        env["JAXFLIGHT_NO_CACHE"] = "1"
     run = subprocess.run(
-        [sys.executable, "-c", _SIMULATE_ALL, *paths],
+        [sys.executable, "-c", _IN_CHILD, str(Path(__file__).parent), *names],
         capture_output=True,
         text=True,
         env=env,
@@ -81,7 +90,13 @@ def simulated():
     )
     assert run.returncode == 0, run.stderr[-4000:]
     got = json.loads(run.stdout.strip().splitlines()[-1])
-    return {name: tuple(got[path]) for name, path in zip(SHIPPED, paths)}
+    return {name: tuple(value) for name, value in got.items()}
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    """`simulate --json` of the shipped cases (one child process)."""
+    return _in_child(*(f"simulate_{name}" for name in SHIPPED))
 
 
 def _stability(name):
@@ -145,7 +160,7 @@ def _recorded(name):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_simulate_outputs_unchanged(name, simulated):
     want = _recorded(f"simulate_{name}")
-    code, got = simulated[name]
+    code, got = simulated[f"simulate_{name}"]
     assert code == want["exit_code"]
     _compare(got, want["output"])
 
@@ -161,15 +176,15 @@ def test_stability_outputs_unchanged(name):
 @pytest.mark.slow
 def test_fit_outputs_unchanged():
     want = _recorded("fit")
-    code, got = _fit()
+    code, got = _in_child("fit")["fit"]
     assert code == want["exit_code"]
     _compare(got, want["output"])
 
 
 @pytest.mark.slow
-def test_mc_per_sample_unchanged(tmp_path):
+def test_mc_per_sample_unchanged():
     want = _recorded("mc")
-    code, got = _mc(tmp_path)
+    code, got = _in_child("mc")["mc"]
     assert code == want["exit_code"]
     _compare(got, want["output"])
 
