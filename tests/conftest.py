@@ -10,17 +10,6 @@ if _CACHE:
     # session runs equinox's checks in "nan" mode (non-finite results still fail tests).
     os.environ.setdefault("EQX_ON_ERROR", "nan")
 
-# The suite is compile-bound and its chunks are small: LLVM's optimisation passes cost more
-# than they save (XLA's backend compilation of two test modules 57 -> 38 s, their wall time
-# 90 -> 67 s). XLA's HLO passes still run, and results are IEEE arithmetic at either level
-# (no fast-math). `JAXFLIGHT_TEST_FULL_OPT=1` keeps XLA's default level.
-if os.environ.get("JAXFLIGHT_TEST_FULL_OPT", "").strip() in ("", "0"):
-    _flags = os.environ.get("XLA_FLAGS", "")
-    # what the user had, for the tests that run the program as users do (child processes)
-    os.environ.setdefault("JAXFLIGHT_TEST_USER_XLA_FLAGS", _flags)
-    if "xla_backend_optimization_level" not in _flags:
-        os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=0".strip()
-
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -48,6 +37,29 @@ def test_cache_dir():
 test_cache_dir.__test__ = False  # a helper, not a test
 
 
+def _compile_without_llvm_passes(config):
+    """The default suite (`-m "not slow"`, also the jaxtyping pass) compiles XLA at LLVM -O0.
+
+    It is compile-bound and its runs are small: LLVM's optimisation passes cost more than
+    they save (the default suite cold 471 -> 362 s on 2 cores; XLA's backend compilation of
+    two test modules 57 -> 38 s). XLA's HLO passes still run; results are IEEE arithmetic at
+    either level (no fast-math) and every bitwise invariance test holds; an adaptive solve
+    can move in the last bits, so the recorded outputs are computed at the default level in
+    a child process (tests/test_recorded_outputs.py). The slow tests are compute-bound and
+    keep the default level. `JAXFLIGHT_TEST_FULL_OPT=1` keeps it for every run. The backend
+    is not initialised yet here (nothing has computed), so `XLA_FLAGS` still applies.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    # what the user had, for the tests that run the program as users do (child processes)
+    os.environ.setdefault("JAXFLIGHT_TEST_USER_XLA_FLAGS", flags)
+    if os.environ.get("JAXFLIGHT_TEST_FULL_OPT", "").strip() not in ("", "0"):
+        return
+    if (config.getoption("markexpr", "") or "").replace(" ", "") != "notslow":
+        return
+    if "xla_backend_optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level=0".strip()
+
+
 def pytest_configure(config):
     """Keep compiled programs between test runs in `test_cache_dir()`, shared by xdist
     workers: a cache size limit switches on JAX's file lock (the `filelock` package), so
@@ -55,6 +67,7 @@ def pytest_configure(config):
     off (and keeps equinox's runtime checks raising); a `JAX_COMPILATION_CACHE_DIR` set by
     the user is left alone.
     """
+    _compile_without_llvm_passes(config)
     if not _CACHE or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
     path = test_cache_dir()

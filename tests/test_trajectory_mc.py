@@ -212,12 +212,14 @@ def test_range_dispersion_matches_exact_sensitivity(case):
     r = np.asarray(chunk.summaries["range"])
     v = V0[:8]
     # (Measured: 18.72551 m per m/s from these ranges and from central differences of
-    # `simulate` at rtol 1e-12; reverse mode at rtol 1e-12 gives 18.72569.)
-    assert np.std(r, ddof=1) == pytest.approx(abs(d_range) * np.std(v, ddof=1), rel=1e-4)
+    # `simulate` at rtol 1e-12; reverse mode at rtol 1e-12 gives 18.72569, 18.72742 or
+    # 18.7219 as the last bits of the table values or the compiler's optimisation level
+    # move the steps against the Mach table's kinks: 3e-4 is that jitter's bound.)
+    assert np.std(r, ddof=1) == pytest.approx(abs(d_range) * np.std(v, ddof=1), rel=3e-4)
     np.testing.assert_allclose(r - sens["_nominal"]["range"], d_range * (v - V_NOM), atol=2e-3)
     # The exact derivative against the slope of the engine's own ranges at the nominal.
     slope = np.polyfit(v - V_NOM, r, 2)[1]
-    assert d_range == pytest.approx(slope, rel=1e-4)
+    assert d_range == pytest.approx(slope, rel=3e-4)
     assert sens["muzzle_velocity"]["drift"] == 0.0  # no wind, no azimuth: no drift
 
 
@@ -360,7 +362,9 @@ def test_mc_cli_json_on_a_trajectory_case(tmp_path, capsys):
     assert set(summary["mean_point_of_impact"]) == {"range", "drift"}
     assert summary["cep"] >= 0 and "median" in summary["cep_estimator"]
     sens = summary["sensitivity"]
-    assert sens["muzzle_velocity"]["range"] == pytest.approx(18.7255, rel=1e-4)
+    # central differences: 18.7255; reverse mode jitters by up to 2e-4 relative across the
+    # table's kinks (test_range_dispersion_matches_exact_sensitivity)
+    assert sens["muzzle_velocity"]["range"] == pytest.approx(18.7255, rel=3e-4)
     with netCDF4.Dataset(out) as nc:
         assert json.loads(nc.getncattr("nominal_sensitivity")) == sens
 

@@ -84,7 +84,10 @@ def nominal_sensitivities(
     Mach table. On the 105 mm drag table at 400 m/s and 45°, ∂range/∂V₀ is 18.7255 m per
     m/s by central differences (rtol 1e-12) and from the ensemble's own ranges; reverse
     mode gives 18.575 at rtol 1e-8 (−0.8 %), 18.651 on fixed 0.01 s steps (−0.4 %) and
-    18.7257 at rtol 1e-12 (+1e-5, tested).
+    18.7257 at rtol 1e-12 (+1e-5). At rtol 1e-12 the result still moves by up to 2e-4
+    relative with the last bits of the computation (18.7274 with the knot-counting table
+    lookups, 18.7219 compiled without LLVM's optimisations), which shift the frozen steps
+    against the kinks: tested to 3e-4.
 
     **Returns:** `{key: {"nominal": value, "range": ∂range/∂key, "drift": ∂drift/∂key}}`
     (m per the key's unit), from `jax.jacrev` through `simulate` (solver and duration
