@@ -82,30 +82,23 @@ def chunk(case, settings):
     return run_model_chunk(case.model(), params, y0, settings)
 
 
-_PROGRAMS = {}
-
-
 def _simulated(case, rtol, atol, solver=None, n=None):
-    """`simulate` of the first `n` samples (all by default), vmapped; the tolerances are
-    arguments, so the reference and the engine-tolerance runs share one program."""
-    key = (id(case), type(solver).__name__)
-    if key not in _PROGRAMS:
+    """`simulate` of the first `n` samples (all by default), vmapped."""
 
-        def one(v, f, rtol, atol):
-            config, initial = case.replaced({"muzzle_velocity": v, "CD_factor": f})
-            return jaxflight.simulate(
-                case.model(),
-                config,
-                initial,
-                duration=DURATION,
-                ts=jnp.linspace(0.0, DURATION, 97),
-                rtol=rtol,
-                atol=atol,
-                solver=solver,
-            )
+    def one(v, f):
+        config, initial = case.replaced({"muzzle_velocity": v, "CD_factor": f})
+        return jaxflight.simulate(
+            case.model(),
+            config,
+            initial,
+            duration=DURATION,
+            ts=jnp.linspace(0.0, DURATION, 97),
+            rtol=rtol,
+            atol=atol,
+            solver=solver,
+        )
 
-        _PROGRAMS[key] = (case, jax.jit(jax.vmap(one, in_axes=(0, 0, None, None))))
-    return _PROGRAMS[key][1](jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]), rtol, atol)
+    return jax.jit(jax.vmap(one))(jnp.asarray(V0[:n]), jnp.asarray(CD_FACTOR[:n]))
 
 
 @pytest.fixture(scope="module")
