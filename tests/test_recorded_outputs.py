@@ -57,10 +57,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 sys.path.insert(0, sys.argv[1])
 import test_recorded_outputs as t
-runs = {f"simulate_{n}": (lambda n=n: t._simulate(n)) for n in t.SHIPPED}
-runs["fit"] = t._fit
-runs["mc"] = lambda: t._mc(Path(tempfile.mkdtemp()))
-print(json.dumps({name: runs[name]() for name in sys.argv[2:]}))
+with tempfile.TemporaryDirectory() as tmp:
+    runs = t._runs(Path(tmp))
+    print(json.dumps({name: runs[name]() for name in sys.argv[2:]}))
 """
 
 
@@ -153,6 +152,16 @@ def _compare(got, want, path="$"):
         raise TypeError(f"{path}: unexpected recorded type {type(want).__name__}")
 
 
+def _runs(tmp: Path) -> dict:
+    """Every recorded output by its name, as a function computing it (`mc` writes to
+    `tmp`): shared by the recorder and the child process of `_in_child`."""
+    runs = {f"simulate_{n}": (lambda n=n: _simulate(n)) for n in SHIPPED}
+    runs.update({f"stability_{n}": (lambda n=n: _stability(n)) for n in SHIPPED})
+    runs["fit"] = _fit
+    runs["mc"] = lambda: _mc(tmp)
+    return runs
+
+
 def _recorded(name):
     return json.loads((DATA / f"{name}.json").read_text())
 
@@ -214,12 +223,8 @@ def _record():
                 str(DATA / "fit_synth.csv"),
             ]
         )
-    runs = {f"simulate_{n}": (lambda n=n: _simulate(n)) for n in SHIPPED}
-    runs.update({f"stability_{n}": (lambda n=n: _stability(n)) for n in SHIPPED})
-    runs["fit"] = _fit
     tmp = Path(tempfile.mkdtemp())
-    runs["mc"] = lambda: _mc(tmp)
-    for name, run in runs.items():
+    for name, run in _runs(tmp).items():
         code, out = run()
         text = json.dumps({"exit_code": code, "output": out}, indent=1, allow_nan=True)
         (DATA / f"{name}.json").write_text(text + "\n")
